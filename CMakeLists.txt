@@ -1,0 +1,76 @@
+cmake_minimum_required(VERSION 3.23)
+project(meld VERSION 0.1.0 LANGUAGES CXX
+        DESCRIPTION "Adaptive coupled FE-EFG analysis of 3D solids at finite strain")
+
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+
+option(MELD_BUILD_TESTS "Build the meld test suite" ${PROJECT_IS_TOP_LEVEL})
+option(MELD_BUILD_EXAMPLES "Build the bundled examples" ${PROJECT_IS_TOP_LEVEL})
+option(MELD_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_TOP_LEVEL})
+option(MELD_ENABLE_OPENMP "Use OpenMP where it is found" ON)
+option(MELD_SANITIZE "Build tests/examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+
+# --- dependencies -------------------------------------------------------------------------------
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+list(APPEND CMAKE_MODULE_PATH "${CMAKE_CURRENT_SOURCE_DIR}/cmake")
+include(meldFindNanoflann)
+
+# --- the library ----------------------------------------------------------------------------------
+add_library(meld INTERFACE)
+add_library(meld::meld ALIAS meld)
+target_compile_features(meld INTERFACE cxx_std_20)
+target_include_directories(meld INTERFACE
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(meld INTERFACE Eigen3::Eigen meld::nanoflann)
+
+set(MELD_WITH_OPENMP OFF)
+if(MELD_ENABLE_OPENMP)
+  find_package(OpenMP COMPONENTS CXX)
+  if(OpenMP_CXX_FOUND)
+    set(MELD_WITH_OPENMP ON)
+    target_link_libraries(meld INTERFACE OpenMP::OpenMP_CXX)
+    target_compile_definitions(meld INTERFACE MELD_HAVE_OPENMP=1)
+  endif()
+endif()
+
+# --- private development target: warnings and sanitizers for our own binaries ----------------------
+add_library(meld_dev INTERFACE)
+target_link_libraries(meld_dev INTERFACE meld::meld)
+target_compile_options(meld_dev INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wnon-virtual-dtor)
+if(MELD_SANITIZE)
+  target_compile_options(meld_dev INTERFACE -fsanitize=address,undefined -fno-omit-frame-pointer
+                                            -fno-sanitize-recover=undefined)
+  target_link_options(meld_dev INTERFACE -fsanitize=address,undefined)
+endif()
+if(CMAKE_BUILD_TYPE MATCHES "Debug")
+  target_compile_definitions(meld_dev INTERFACE MELD_ENABLE_ASSERTS=1)
+endif()
+
+# --- install + export -------------------------------------------------------------------------------
+install(TARGETS meld EXPORT meldTargets)
+install(DIRECTORY include/meld DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+install(EXPORT meldTargets NAMESPACE meld:: DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
+configure_package_config_file(cmake/meldConfig.cmake.in
+  ${CMAKE_CURRENT_BINARY_DIR}/meldConfig.cmake
+  INSTALL_DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
+write_basic_package_version_file(${CMAKE_CURRENT_BINARY_DIR}/meldConfigVersion.cmake
+  COMPATIBILITY SameMinorVersion ARCH_INDEPENDENT)
+install(FILES
+  ${CMAKE_CURRENT_BINARY_DIR}/meldConfig.cmake
+  ${CMAKE_CURRENT_BINARY_DIR}/meldConfigVersion.cmake
+  cmake/meldFindNanoflann.cmake
+  DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
+
+# --- tests, examples, benchmarks ------------------------------------------------------------------
+if(MELD_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(MELD_BUILD_EXAMPLES)
+  add_subdirectory(examples)
+endif()
+if(MELD_BUILD_BENCHMARKS)
+  add_subdirectory(benchmarks)
+endif()

@@ -1,0 +1,9 @@
+find_package(benchmark REQUIRED)
+# One benchmark program per source file: benchmarks/bench_<topic>.cpp -> meld_bench_<topic>.
+file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
+foreach(src ${sources})
+  get_filename_component(name ${src} NAME_WE)
+  string(REPLACE "bench_" "meld_bench_" target ${name})
+  add_executable(${target} ${src})
+  target_link_libraries(${target} PRIVATE meld_dev benchmark::benchmark benchmark::benchmark_main)
+endforeach()

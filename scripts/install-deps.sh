@@ -1,0 +1,14 @@
+#!/usr/bin/env bash
+# Install the Debian 12 packages meld needs to build its tests, examples and benchmarks.
+set -euo pipefail
+packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev)
+missing=()
+for p in "${packages[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+if ((${#missing[@]})); then
+  SUDO=""
+  [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+  $SUDO apt-get update
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+fi

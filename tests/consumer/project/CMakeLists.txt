@@ -1,0 +1,11 @@
+# A tiny host project, as a user would write it.
+cmake_minimum_required(VERSION 3.23)
+project(meld_consumer LANGUAGES CXX)
+set(MELD_CONSUMER_MODE "installed" CACHE STRING "installed | subdir")
+if(MELD_CONSUMER_MODE STREQUAL "installed")
+  find_package(meld 0.1 REQUIRED)
+else()
+  add_subdirectory(${MELD_SOURCE_DIR} meld)
+endif()
+add_executable(meld_consumer main.cpp)
+target_link_libraries(meld_consumer PRIVATE meld::meld)
