@@ -1,0 +1,74 @@
+#include <meld/io/atomic_file.hpp>
+#include <meld/io/csv.hpp>
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+namespace {
+
+std::filesystem::path write_temp(const std::string& name, const std::string& text) {
+  const auto dir = std::filesystem::temp_directory_path() / "meld_test_io";
+  std::filesystem::create_directories(dir);
+  const auto p = dir / name;
+  std::ofstream(p) << text;
+  return p;
+}
+
+}  // namespace
+
+TEST_CASE("read_csv: header, comments, blank lines and values") {
+  const auto p = write_temp("ok.csv", "x,y,z\n# a comment\n0,0,0\n\n1.5, -2e-3 ,+3\n");
+  const auto t = meld::io::read_csv(p, 2, 3);
+  REQUIRE(t.values.rows() == 2);
+  REQUIRE(t.values.cols() == 3);
+  CHECK(t.header == std::vector<std::string>{"x", "y", "z"});
+  CHECK(t.values(1, 0) == 1.5);
+  CHECK(t.values(1, 1) == -2e-3);
+  CHECK(t.values(1, 2) == 3.0);
+  CHECK(t.lines == std::vector<int>{3, 5});
+}
+
+TEST_CASE("read_csv: errors name the file and the line") {
+  const auto bad = write_temp("bad.csv", "0,0,0\n1,abc,0\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(bad, 2, 3), doctest::Contains("bad.csv:2: field 2 ('abc')"),
+                       meld::Error);
+  const auto ragged = write_temp("ragged.csv", "0,0,0\n1,1\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(ragged, 2, 3), doctest::Contains("ragged.csv:2: expected 3"),
+                       meld::Error);
+  const auto wide = write_temp("wide.csv", "0,0,0,0\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(wide, 2, 3), doctest::Contains("wide.csv:1: expected 2 to 3"),
+                       meld::Error);
+  const auto empty = write_temp("empty.csv", "x,y\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(empty, 2, 3), doctest::Contains("no data rows"), meld::Error);
+  const auto nan = write_temp("nan.csv", "0,nan\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(nan, 2, 3), doctest::Contains("nan.csv:1"), meld::Error);
+  CHECK_THROWS_WITH_AS(meld::io::read_csv("/nonexistent/file.csv", 2, 3), doctest::Contains("cannot open"),
+                       meld::Error);
+}
+
+TEST_CASE("AtomicFile: the target appears only on commit, a previous file survives a failed write") {
+  const auto dir = std::filesystem::temp_directory_path() / "meld_test_io";
+  const auto target = dir / "atomic.txt";
+  std::filesystem::remove(target);
+  {
+    meld::io::AtomicFile f(target);
+    f << "first";
+    CHECK_FALSE(std::filesystem::exists(target));
+    f.commit();
+  }
+  CHECK(std::filesystem::exists(target));
+  try {
+    meld::io::AtomicFile f(target);
+    f << "second, never committed";
+    throw std::runtime_error("simulated failure");
+  } catch (const std::runtime_error&) {
+  }
+  std::ifstream in(target);
+  std::string text;
+  std::getline(in, text);
+  CHECK(text == "first");
+  CHECK_FALSE(std::filesystem::exists(dir / "atomic.txt.tmp"));
+}
