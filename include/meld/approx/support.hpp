@@ -46,7 +46,9 @@ class SupportSearch {
   SupportSearch() = default;
 
   /// @param tree kd-tree over the node positions; @param radii `d_I`, one per node, > 0.
-  SupportSearch(const KdTree<Dim>& tree, Eigen::VectorXd radii) : tree_(&tree) { set_radii(std::move(radii)); }
+  SupportSearch(const KdTree<Dim>& tree, Eigen::VectorXd radii) : tree_(&tree) {
+    set_radii(std::move(radii));
+  }
 
   void set_radii(Eigen::VectorXd radii) {
     MELD_ASSERT(tree_ != nullptr, "SupportSearch::set_radii before a tree was given");

@@ -53,8 +53,8 @@ template <class... Parts>
 }  // namespace meld
 
 #if defined(MELD_ENABLE_ASSERTS)
-#define MELD_ASSERT(cond, msg)                                              \
-  do {                                                                      \
+#define MELD_ASSERT(cond, msg)                                                     \
+  do {                                                                             \
     if (!(cond)) ::meld::detail::assertion_failed(#cond, msg, __FILE__, __LINE__); \
   } while (false)
 #else

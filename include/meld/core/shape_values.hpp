@@ -24,11 +24,16 @@ enum class ShapeStatus {
 /// Human-readable name of a status, as written to CSV files and error messages.
 constexpr std::string_view to_string(ShapeStatus s) noexcept {
   switch (s) {
-    case ShapeStatus::converged: return "converged";
-    case ShapeStatus::too_few_nodes: return "too_few_nodes";
-    case ShapeStatus::outside_hull: return "outside_hull";
-    case ShapeStatus::singular: return "singular";
-    case ShapeStatus::not_converged: return "not_converged";
+    case ShapeStatus::converged:
+      return "converged";
+    case ShapeStatus::too_few_nodes:
+      return "too_few_nodes";
+    case ShapeStatus::outside_hull:
+      return "outside_hull";
+    case ShapeStatus::singular:
+      return "singular";
+    case ShapeStatus::not_converged:
+      return "not_converged";
   }
   return "unknown";
 }
@@ -39,8 +44,8 @@ constexpr std::string_view to_string(ShapeStatus s) noexcept {
 template <int Dim>
 struct ShapeValues {
   ShapeStatus status = ShapeStatus::not_converged;
-  int n = 0;           ///< number of support nodes of the last evaluation
-  int iterations = 0;  ///< Newton iterations (max-ent); 0 for MLS
+  int n = 0;                           ///< number of support nodes of the last evaluation
+  int iterations = 0;                  ///< Newton iterations (max-ent); 0 for MLS
   Vec<Dim> lambda = Vec<Dim>::Zero();  ///< max-ent Lagrange multipliers at the solution
 
   /// `N_a`, a = 0..n-1.

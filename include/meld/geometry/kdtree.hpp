@@ -92,8 +92,8 @@ template <int Dim>
 class KdTree {
   static_assert(is_supported_dim<Dim>, "meld::KdTree: Dim must be 2 or 3");
   using Tree = nanoflann::KDTreeSingleIndexAdaptor<
-      nanoflann::L2_Simple_Adaptor<double, detail::PointCloudAdaptor<Dim>>,
-      detail::PointCloudAdaptor<Dim>, Dim, std::uint32_t>;
+      nanoflann::L2_Simple_Adaptor<double, detail::PointCloudAdaptor<Dim>>, detail::PointCloudAdaptor<Dim>,
+      Dim, std::uint32_t>;
 
  public:
   KdTree() = default;

@@ -72,7 +72,8 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
     const auto fields = detail::split(s);
     std::vector<double> row(fields.size());
     bool numeric = true;
-    for (std::size_t k = 0; k < fields.size(); ++k) numeric = numeric && detail::parse_double(fields[k], row[k]);
+    for (std::size_t k = 0; k < fields.size(); ++k)
+      numeric = numeric && detail::parse_double(fields[k], row[k]);
     if (!numeric) {
       if (first_content) {
         for (auto f : fields) t.header.emplace_back(f);
@@ -88,8 +89,8 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
     const int n = static_cast<int>(row.size());
     if (cols < 0) {
       if (n < min_cols || n > max_cols) {
-        const std::string want = min_cols == max_cols ? std::to_string(min_cols)
-                                                      : meld::detail::cat(min_cols, " to ", max_cols);
+        const std::string want =
+            min_cols == max_cols ? std::to_string(min_cols) : meld::detail::cat(min_cols, " to ", max_cols);
         raise(file.string(), ":", line_no, ": expected ", want, " numbers per row, found ", n);
       }
       cols = n;

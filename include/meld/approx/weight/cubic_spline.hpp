@@ -7,8 +7,8 @@
 namespace meld {
 
 /// Cubic spline kernel on `r in [0, 1]`:
-/// @f[ w(r) = \begin{cases} 2/3 - 4r^2 + 4r^3 & r \le 1/2 \\
-///                          4/3 - 4r + 4r^2 - (4/3) r^3 & 1/2 < r \le 1 \\ 0 & r > 1 \end{cases} @f]
+/// @f[ w(r) = \begin{cases} 2/3 - 4r^2 + 4r^3 & r \le 1/2
+///     \\ 4/3 - 4r + 4r^2 - (4/3) r^3 & 1/2 < r \le 1 \\ 0 & r > 1 \end{cases} @f]
 /// C2 at r = 1/2 and r = 1. Belytschko, Lu & Gu (1994).
 struct CubicSpline {
   struct Params {};

@@ -1,0 +1,201 @@
+#pragma once
+/// @file
+/// Hexahedral (3D) and quadrilateral (2D) meshes with named node, face and cell sets, and their
+/// validation.
+
+#include <meld/core/error.hpp>
+#include <meld/core/types.hpp>
+#include <meld/geometry/kdtree.hpp>
+#include <meld/mesh/reference_cell.hpp>
+
+#include <Eigen/LU>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace meld {
+
+/// One face of one cell: the cell index and the local face number (see meld::face_corners).
+struct CellFace {
+  Index cell;
+  int face;
+  friend bool operator==(const CellFace&, const CellFace&) = default;
+  friend auto operator<=>(const CellFace&, const CellFace&) = default;
+};
+
+/// A mesh of 2^Dim-node cells (quad4 in 2D, hex8 in 3D).
+///
+/// `nodes` is `Dim x n_nodes`; `cells[e]` lists the corner node ids of cell `e` in VTK order.
+/// `cell_ids[e]` is the id a user knows the cell by (the Gmsh element tag when read from a file,
+/// otherwise `e`), used in every error message. Named sets: node sets (sorted, unique node ids),
+/// face sets (boundary faces) and cell sets (e.g. Gmsh physical volumes).
+template <int Dim>
+struct Mesh {
+  static_assert(is_supported_dim<Dim>, "meld::Mesh: Dim must be 2 or 3");
+
+  PointMatrix<Dim> nodes;
+  std::vector<CellNodes<Dim>> cells;
+  std::vector<Index> cell_ids;
+  std::map<std::string, std::vector<Index>> node_sets;
+  std::map<std::string, std::vector<CellFace>> face_sets;
+  std::map<std::string, std::vector<Index>> cell_sets;
+
+  Index num_nodes() const { return static_cast<Index>(nodes.cols()); }
+  Index num_cells() const { return static_cast<Index>(cells.size()); }
+  /// The id of cell `e` as the user knows it.
+  Index cell_id(Index e) const { return cell_ids.empty() ? e : cell_ids[static_cast<std::size_t>(e)]; }
+
+  /// Positions of the corners of cell `e`, `Dim x 2^Dim`.
+  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> cell_coordinates(Index e) const {
+    Eigen::Matrix<double, Dim, corners_per_cell<Dim>> Xe;
+    const auto& c = cells[static_cast<std::size_t>(e)];
+    for (int a = 0; a < corners_per_cell<Dim>; ++a) Xe.col(a) = nodes.col(c[static_cast<std::size_t>(a)]);
+    return Xe;
+  }
+  Vec<Dim> centroid(Index e) const { return cell_coordinates(e).rowwise().mean(); }
+
+  /// Node set by name; raises meld::Error listing the known names if there is none.
+  const std::vector<Index>& node_set(const std::string& name) const {
+    const auto it = node_sets.find(name);
+    if (it == node_sets.end()) raise("mesh has no node set '", name, "' (known: ", set_names(node_sets), ")");
+    return it->second;
+  }
+  /// Face set by name; raises meld::Error listing the known names if there is none.
+  const std::vector<CellFace>& face_set(const std::string& name) const {
+    const auto it = face_sets.find(name);
+    if (it == face_sets.end()) raise("mesh has no face set '", name, "' (known: ", set_names(face_sets), ")");
+    return it->second;
+  }
+  /// The nodes of the faces of a face set, sorted and unique.
+  std::vector<Index> face_set_nodes(const std::string& name) const {
+    std::vector<Index> out;
+    for (const auto& cf : face_set(name))
+      for (int c : face_corners<Dim>(cf.face))
+        out.push_back(cells[static_cast<std::size_t>(cf.cell)][static_cast<std::size_t>(c)]);
+    std::sort(out.begin(), out.end());
+    out.erase(std::unique(out.begin(), out.end()), out.end());
+    return out;
+  }
+  /// Define node set `name` from the nodes of face set `name` (replacing any previous one).
+  void node_set_from_faces(const std::string& name) { node_sets[name] = face_set_nodes(name); }
+
+  /// Check the mesh; raises meld::Error naming the first problem found:
+  /// dangling node ids, repeated corners (degenerate cell), duplicated cells (same corner set),
+  /// inverted or degenerate cells (the Jacobian determinant at a corner or the centre is not
+  /// positive, relative to the cell's size), coincident nodes, non-finite coordinates, face and
+  /// node sets that refer to missing cells or nodes.
+  void validate(double coincidence_tolerance = 1e-10) const;
+
+ private:
+  template <class M>
+  static std::string set_names(const M& m) {
+    std::string s;
+    for (const auto& [k, v] : m) s += (s.empty() ? "" : ", ") + k;
+    return s.empty() ? std::string("none") : s;
+  }
+};
+
+/// Jacobian determinant of the isoparametric map of a cell at reference point `xi`.
+template <int Dim>
+double jacobian_determinant(const Eigen::Matrix<double, Dim, corners_per_cell<Dim>>& Xe, const Vec<Dim>& xi) {
+  Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
+  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
+  reference_shape<Dim>(xi, N, dN);
+  const Mat<Dim> J = Xe * dN.transpose();  // J_ij = dX_i / dxi_j
+  return J.determinant();
+}
+
+template <int Dim>
+void Mesh<Dim>::validate(double coincidence_tolerance) const {
+  const Index n = num_nodes();
+  if (!cell_ids.empty() && cell_ids.size() != cells.size())
+    raise("mesh: ", cell_ids.size(), " cell ids for ", cells.size(), " cells");
+  if (cells.empty()) raise("mesh has no cells");
+  for (Index i = 0; i < n; ++i)
+    if (!nodes.col(i).allFinite()) raise("mesh: node ", i, " has a non-finite coordinate");
+
+  // Connectivity: ids in range, corners distinct.
+  for (Index e = 0; e < num_cells(); ++e) {
+    const auto& c = cells[static_cast<std::size_t>(e)];
+    for (int a = 0; a < corners_per_cell<Dim>; ++a) {
+      if (c[a] < 0 || c[a] >= n)
+        raise("element ", cell_id(e), ": corner ", a, " refers to node ", c[a],
+              ", but the mesh has nodes 0..", n - 1);
+      for (int b = 0; b < a; ++b)
+        if (c[a] == c[b])
+          raise("element ", cell_id(e), " is degenerate: corners ", b, " and ", a, " are both node ", c[a]);
+    }
+  }
+  // Duplicated cells: the same set of corners twice.
+  {
+    std::vector<std::pair<CellNodes<Dim>, Index>> keys;
+    keys.reserve(cells.size());
+    for (Index e = 0; e < num_cells(); ++e) {
+      auto k = cells[static_cast<std::size_t>(e)];
+      std::sort(k.begin(), k.end());
+      keys.push_back({k, e});
+    }
+    std::sort(keys.begin(), keys.end());
+    for (std::size_t i = 1; i < keys.size(); ++i)
+      if (keys[i].first == keys[i - 1].first)
+        raise("elements ", cell_id(keys[i - 1].second), " and ", cell_id(keys[i].second),
+              " are duplicates (same nodes)");
+  }
+  // Geometry: det J > 0 at every corner and the centre, relative to the cell's size.
+  for (Index e = 0; e < num_cells(); ++e) {
+    const auto Xe = cell_coordinates(e);
+    double size = 0.0;
+    for (int a = 1; a < corners_per_cell<Dim>; ++a) size = std::max(size, (Xe.col(a) - Xe.col(0)).norm());
+    const double ref = std::pow(size / 2.0, Dim);  // det J of a cube of that size
+    auto check = [&](const Vec<Dim>& xi, const char* where, int corner) {
+      const double detJ = jacobian_determinant<Dim>(Xe, xi);
+      if (!(detJ > 1e-10 * ref)) {
+        const bool inverted = detJ < -1e-10 * ref;
+        if (corner >= 0)
+          raise("element ", cell_id(e), " is ", inverted ? "inverted" : "degenerate", ": det J = ", detJ,
+                " at ", where, " ", corner, " (expected > 0; check the corner order and the geometry)");
+        raise("element ", cell_id(e), " is ", inverted ? "inverted" : "degenerate", ": det J = ", detJ,
+              " at its ", where, " (expected > 0)");
+      }
+    };
+    check(Vec<Dim>::Zero(), "centre", -1);
+    for (int a = 0; a < corners_per_cell<Dim>; ++a) {
+      const auto s = reference_corner<Dim>(a);
+      Vec<Dim> xi;
+      for (int k = 0; k < Dim; ++k) xi[k] = s[k];
+      check(xi, "corner", a);
+    }
+  }
+  // Coincident nodes.
+  {
+    const Vec<Dim> lo = nodes.rowwise().minCoeff(), hi = nodes.rowwise().maxCoeff();
+    const double tol = coincidence_tolerance * std::max((hi - lo).norm(), 1e-300);
+    KdTree<Dim> tree(nodes);
+    std::vector<Neighbour> hits;
+    for (Index i = 0; i < n; ++i) {
+      tree.radius_query(nodes.col(i), tol, hits);
+      for (const auto& h : hits)
+        if (h.index != i)
+          raise("nodes ", std::min(i, h.index), " and ", std::max(i, h.index), " coincide at ",
+                nodes.col(i).transpose());
+    }
+  }
+  for (const auto& [name, set] : node_sets)
+    for (Index i : set)
+      if (i < 0 || i >= n)
+        raise("node set '", name, "' refers to node ", i, ", but the mesh has ", n, " nodes");
+  for (const auto& [name, set] : face_sets)
+    for (const auto& cf : set)
+      if (cf.cell < 0 || cf.cell >= num_cells() || cf.face < 0 || cf.face >= faces_per_cell<Dim>)
+        raise("face set '", name, "' refers to face ", cf.face, " of element ", cf.cell,
+              ", which does not exist");
+  for (const auto& [name, set] : cell_sets)
+    for (Index e : set)
+      if (e < 0 || e >= num_cells())
+        raise("cell set '", name, "' refers to element ", e, ", which does not exist");
+}
+
+}  // namespace meld

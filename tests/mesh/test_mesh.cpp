@@ -1,0 +1,238 @@
+#include <meld/fe/gauss.hpp>
+#include <meld/mesh/generators.hpp>
+#include <meld/mesh/gmsh.hpp>
+#include <meld/mesh/mesh.hpp>
+#include <meld/mesh/topology.hpp>
+
+#include <doctest/doctest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <numbers>
+#include <set>
+
+namespace {
+
+template <int Dim>
+double mesh_volume(const meld::Mesh<Dim>& m) {
+  const meld::TensorGauss<Dim> g(2);
+  double v = 0.0;
+  for (meld::Index e = 0; e < m.num_cells(); ++e) {
+    const auto Xe = m.cell_coordinates(e);
+    for (int q = 0; q < g.size(); ++q) v += g.weights[q] * meld::jacobian_determinant<Dim>(Xe, g.points[q]);
+  }
+  return v;
+}
+
+std::filesystem::path write_file(const std::string& name, const std::string& text) {
+  const auto dir = std::filesystem::temp_directory_path() / "meld_test_mesh";
+  std::filesystem::create_directories(dir);
+  const auto p = dir / name;
+  std::ofstream(p) << text;
+  return p;
+}
+
+// Two unit hexahedra side by side along x, with physical groups: the volume, the face x = 0 and
+// the face x = 2 (a quad), and a point.
+const char* two_hexes = R"($MeshFormat
+4.1 0 8
+$EndMeshFormat
+$PhysicalNames
+3
+2 1 "left"
+2 2 "right"
+3 3 "body"
+$EndPhysicalNames
+$Entities
+0 0 2 1
+1 0 0 0 0 1 1 1 1 1 0
+2 2 0 0 2 1 1 1 2 0
+1 0 0 0 2 1 1 1 3 0
+$EndEntities
+$Nodes
+1 12 1 12
+3 1 0 12
+1
+2
+3
+4
+5
+6
+7
+8
+9
+10
+11
+12
+0 0 0
+1 0 0
+2 0 0
+0 1 0
+1 1 0
+2 1 0
+0 0 1
+1 0 1
+2 0 1
+0 1 1
+1 1 1
+2 1 1
+$EndNodes
+$Elements
+3 4 1 4
+3 1 5 2
+10 1 2 5 4 7 8 11 10
+11 2 3 6 5 8 9 12 11
+2 1 3 1
+20 1 4 10 7
+2 2 3 1
+21 3 6 12 9
+$EndElements
+)";
+
+}  // namespace
+
+TEST_CASE("box mesh: counts, face sets, volume, validation") {
+  const auto m = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(2, 1, 3), {4, 2, 3}, {2.0, 1.0, 0.5});
+  CHECK(m.num_nodes() == 5 * 3 * 4);
+  CHECK(m.num_cells() == 24);
+  CHECK(m.face_set("xmin").size() == 6);
+  CHECK(m.face_set("zmax").size() == 8);
+  CHECK(m.node_set("ymax").size() == 5 * 4);
+  CHECK(mesh_volume(m) == doctest::Approx(6.0).epsilon(1e-13));
+  CHECK(meld::boundary_faces(m).size() == 2 * (8 + 12 + 6));
+  CHECK_NOTHROW(m.validate());
+  const auto x = meld::graded_coordinates(0, 1, 4, 8.0);
+  CHECK((x[4] - x[3]) / (x[1] - x[0]) == doctest::Approx(8.0));
+  CHECK_THROWS_WITH_AS(m.node_set("nope"), doctest::Contains("known: xmax"), meld::Error);
+}
+
+TEST_CASE("plate with a hole: the seed's mesh size, geometry, sets and nesting under refinement") {
+  const auto m0 = meld::plate_with_hole_mesh(0);
+  CHECK(m0.num_nodes() == 303);
+  CHECK(m0.num_nodes() >= 250);
+  CHECK(m0.num_nodes() <= 400);
+  CHECK(m0.num_cells() == 160);
+  CHECK_NOTHROW(m0.validate());
+  const auto m1 = meld::plate_with_hole_mesh(1);
+  CHECK(m1.num_cells() == 8 * 160);
+  CHECK_NOTHROW(m1.validate());
+  const double exact = (1.0 * 1.8 - std::numbers::pi * 0.25 / 4.0) * 0.1;
+  const double e0 = std::abs(mesh_volume(m0) - exact), e1 = std::abs(mesh_volume(m1) - exact);
+  CHECK(e0 / exact < 0.01);
+  CHECK(e1 < 0.3 * e0);  // the polygonal hole converges at second order
+  for (meld::Index i : m1.node_set("hole")) CHECK(m1.nodes.col(i).head<2>().norm() == doctest::Approx(0.5));
+  for (meld::Index i : m1.node_set("load")) CHECK(m1.nodes(1, i) == doctest::Approx(1.8));
+  for (meld::Index i : m1.node_set("symmetry_z")) CHECK(m1.nodes(2, i) == 0.0);
+  CHECK(m0.node_set("load").size() == 6 * 3);
+  CHECK(m0.node_set("hole").size() == 11 * 3);
+  // Every level-0 node is a level-1 node.
+  meld::KdTree<3> tree(m1.nodes);
+  std::vector<meld::Neighbour> nn;
+  for (meld::Index i = 0; i < m0.num_nodes(); ++i) {
+    tree.nearest(m0.nodes.col(i), 1, nn);
+    CHECK(std::sqrt(nn[0].dist2) < 1e-12);
+  }
+}
+
+TEST_CASE("footing mesh: 8x8x8 grid with the footing under the corner") {
+  const auto m = meld::footing_mesh(0);
+  CHECK(m.num_nodes() == 729);
+  CHECK(m.num_cells() == 512);
+  CHECK(m.node_set("footing").size() == 9);
+  for (meld::Index i : m.node_set("footing")) {
+    CHECK(m.nodes(2, i) == 0.0);
+    CHECK(m.nodes(0, i) <= 1.0 + 1e-12);
+    CHECK(m.nodes(1, i) <= 1.0 + 1e-12);
+  }
+  CHECK(m.face_set("base").size() == 64);
+  CHECK(mesh_volume(m) == doctest::Approx(64.0));
+  CHECK(meld::footing_mesh(1).num_nodes() == 17 * 17 * 17);
+}
+
+TEST_CASE("mesh validation names the element or node that is wrong") {
+  auto base = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(1, 1, 1), {2, 1, 1});
+  {
+    auto m = base;
+    std::swap(m.cells[1][0], m.cells[1][4]);  // turns the cell inside out
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("element 1 is inverted"), meld::Error);
+  }
+  {
+    auto m = base;
+    m.cells[0][3] = m.cells[0][2];
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("element 0 is degenerate"), meld::Error);
+  }
+  {
+    auto m = base;
+    m.cells.push_back(m.cells[0]);
+    std::rotate(m.cells.back().begin(), m.cells.back().begin() + 1, m.cells.back().end());
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("elements 0 and 2 are duplicates"), meld::Error);
+  }
+  {
+    auto m = base;
+    m.cells[1][6] = 99;
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("element 1: corner 6 refers to node 99"),
+                         meld::Error);
+  }
+  {
+    auto m = base;
+    // Collapse a cell onto a plane: det J = 0 everywhere.
+    for (int a = 4; a < 8; ++a) m.nodes(2, m.cells[0][a]) = 0.0;
+    CHECK_THROWS_AS(m.validate(), meld::Error);
+  }
+  {
+    auto m = base;
+    m.nodes.conservativeResize(3, m.num_nodes() + 1);
+    m.nodes.col(m.num_nodes() - 1) = m.nodes.col(3);
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("coincide"), meld::Error);
+  }
+  {
+    meld::Mesh<2> m = meld::box_mesh<2>(meld::Vec<2>(0, 0), meld::Vec<2>(1, 1), {2, 2});
+    m.cell_ids = {10, 11, 12, 13};
+    std::swap(m.cells[2][1], m.cells[2][3]);  // clockwise quad
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("element 12 is inverted"), meld::Error);
+  }
+}
+
+TEST_CASE("Gmsh 4.1 reader: hexahedra, physical groups as node, face and cell sets") {
+  const auto p = write_file("two_hexes.msh", two_hexes);
+  const auto m = meld::read_gmsh<3>(p);
+  CHECK(m.num_nodes() == 12);
+  REQUIRE(m.num_cells() == 2);
+  CHECK(m.cell_id(0) == 10);
+  CHECK(m.cell_id(1) == 11);
+  REQUIRE(m.face_set("left").size() == 1);
+  CHECK(m.face_set("left")[0] == meld::CellFace{0, 0});
+  CHECK(m.face_set("right")[0] == meld::CellFace{1, 1});
+  CHECK(m.node_set("left") == std::vector<meld::Index>{0, 3, 6, 9});
+  CHECK(m.node_set("body").size() == 12);
+  CHECK(m.cell_sets.at("body") == std::vector<meld::Index>{0, 1});
+  CHECK(mesh_volume(m) == doctest::Approx(2.0));
+}
+
+TEST_CASE("Gmsh reader: malformed files raise meld::Error with the file line") {
+  std::string text = two_hexes;
+  auto replaced = [&](const std::string& from, const std::string& to) {
+    std::string t = text;
+    const auto pos = t.find(from);
+    REQUIRE(pos != std::string::npos);
+    return t.replace(pos, from.size(), to);
+  };
+  auto fails_with = [&](const std::string& name, const std::string& content, const std::string& what) {
+    const auto p = write_file(name, content);
+    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(p), doctest::Contains(what.c_str()), meld::Error);
+  };
+  fails_with("bad_number.msh", replaced("1 1 0\n2 1 0", "1 1 0\n2 x 0"),
+             "bad_number.msh:36: expected a node coordinate");
+  fails_with("dangling.msh", replaced("10 1 2 5 4", "10 1 2 55 4"), "element 10 refers to node 55");
+  fails_with("tetra.msh", replaced("3 1 5 2\n", "3 1 4 1\n12 1 2 4 7\n3 1 5 1\n").replace(0, 0, ""),
+             "is a tetrahedron");
+  fails_with("binary.msh", replaced("4.1 0 8", "4.1 1 8"), "binary MSH files are not supported");
+  fails_with("old.msh", replaced("4.1 0 8", "2.2 0 8"), "MSH format 2.2 is not supported");
+  fails_with("inverted.msh", replaced("10 1 2 5 4 7 8 11 10", "10 7 8 11 10 1 2 5 4"),
+             "element 10 is inverted");
+  fails_with("truncated.msh", text.substr(0, text.find("$Elements") + 30), "unexpected end of file");
+  fails_with("face.msh", replaced("20 1 4 10 7", "20 1 5 11 7"), "is not a face of any hexahedron");
+  fails_with("notgmsh.msh", "hello world\n", "notgmsh.msh:1: expected a section");
+  CHECK_THROWS_WITH_AS(meld::read_gmsh<3>("/nonexistent.msh"), doctest::Contains("cannot open"), meld::Error);
+}
