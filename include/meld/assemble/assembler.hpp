@@ -1,0 +1,428 @@
+#pragma once
+/// @file
+/// Total-Lagrangian internal force and consistent tangent over a PointTable (FE and EFG points
+/// alike), with the F-bar option of de Souza Neto, Peric, Dunca & Owen (1996) for FE points.
+///
+/// @f[ F = I + \sum_a u_a \otimes \nabla_X N_a, \quad
+///     f_a = \int_{\Omega_0} P \nabla_X N_a \, dV_0, \quad
+///     K_{ab} = \int_{\Omega_0} \nabla_X N_a \cdot \mathsf{A} \cdot \nabla_X N_b \, dV_0 @f]
+///
+/// The sparsity pattern (free DOFs only) is built once per discretisation; each cell's local
+/// matrix is scattered through precomputed offsets. Cells are coloured so that no two cells of
+/// one colour share a node: with OpenMP the cells of a colour are assembled in parallel, and every
+/// matrix entry receives its contributions in the same order whatever the thread count.
+
+#include <meld/assemble/dof_map.hpp>
+#include <meld/assemble/point_table.hpp>
+#include <meld/core/concepts.hpp>
+#include <meld/core/error.hpp>
+#include <meld/core/material_response.hpp>
+#include <meld/material/tangent.hpp>
+
+#include <Eigen/LU>
+#include <Eigen/SparseCore>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#if defined(MELD_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
+namespace meld {
+
+/// What an assembly pass found: the first material point that failed (by point index), if any.
+struct AssemblyReport {
+  MaterialStatus status = MaterialStatus::ok;
+  Index point = -1;  ///< first failing point (lowest index), -1 if none
+  Index cell = -1;   ///< its cell
+  Index plastic_points = 0;
+  bool ok() const { return status == MaterialStatus::ok; }
+};
+
+/// Assembles residual and tangent of a fixed discretisation (point table + DOF map).
+template <int Dim>
+class Assembler {
+ public:
+  using SparseMatrix = Eigen::SparseMatrix<double>;  // column major, free DOFs only
+
+  /// @param points integration points, grouped by cell (points of one cell contiguous);
+  /// @param centres F-bar centre points (nullptr: no F-bar); @param dofs finalized DOF map.
+  /// The tables and the DOF map are referenced and must outlive the assembler.
+  Assembler(const PointTable<Dim>& points, const PointTable<Dim>* centres, const DofMap<Dim>& dofs)
+      : pts_(&points), centres_(centres), dofs_(&dofs) {
+    build_cells();
+    build_pattern();
+    colour_cells();
+  }
+
+  const SparseMatrix& matrix() const { return K_; }
+  Index num_cells() const { return static_cast<Index>(cell_pt_.size()) - 1; }
+  const std::vector<std::vector<Index>>& colours() const { return colours_; }
+
+  /// Internal forces `f_int` (full DOF vector) and, with `Tangent::compute`, the tangent on the free
+  /// DOFs (in matrix()) for displacements `u` (full DOF vector). Material histories: `old_states`
+  /// (start of step) and `new_states` (written), one per point.
+  ///
+  /// When `du_prescribed` is given (full DOF vector of prescribed increments, zero on free DOFs),
+  /// `K_fc du_prescribed` is accumulated into `*k_fc_du` (free-DOF vector): the tangent predictor
+  /// of a prescribed-displacement step.
+  template <ConstitutiveModel Material>
+  AssemblyReport assemble(const Material& material, const Eigen::VectorXd& u,
+                          std::span<const typename Material::State> old_states,
+                          std::span<typename Material::State> new_states, Eigen::VectorXd& f_int,
+                          Tangent tangent = Tangent::compute, const Eigen::VectorXd* du_prescribed = nullptr,
+                          Eigen::VectorXd* k_fc_du = nullptr) {
+    const PointTable<Dim>& T = *pts_;
+    MELD_ASSERT(u.size() == dofs_->num_dofs(), "assemble: u must be a full DOF vector");
+    MELD_ASSERT(static_cast<Index>(old_states.size()) == T.size() &&
+                    static_cast<Index>(new_states.size()) == T.size(),
+                "assemble: one material state per integration point");
+    f_int.setZero(dofs_->num_dofs());
+    if (tangent == Tangent::compute) std::fill(K_.valuePtr(), K_.valuePtr() + K_.nonZeros(), 0.0);
+    if (k_fc_du) k_fc_du->setZero(dofs_->num_equations());
+    const bool with_predictor = du_prescribed != nullptr && k_fc_du != nullptr;
+
+    int threads = 1;
+#if defined(MELD_HAVE_OPENMP)
+    threads = omp_get_max_threads();
+#endif
+    work_.resize(static_cast<std::size_t>(threads));
+    std::vector<AssemblyReport> reports(static_cast<std::size_t>(threads));
+
+    for (const auto& colour : colours_) {
+      const auto n_colour = static_cast<std::int64_t>(colour.size());
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel for schedule(dynamic, 8) if (n_colour > 64)
+#endif
+      for (std::int64_t ci = 0; ci < n_colour; ++ci) {
+        int tid = 0;
+#if defined(MELD_HAVE_OPENMP)
+        tid = omp_get_thread_num();
+#endif
+        Work& w = work_[static_cast<std::size_t>(tid)];
+        AssemblyReport& rep = reports[static_cast<std::size_t>(tid)];
+        const Index c = colour[static_cast<std::size_t>(ci)];
+        assemble_cell(material, c, u, old_states, new_states, tangent, w, rep);
+        scatter_cell(c, w, f_int, tangent, with_predictor ? du_prescribed : nullptr, k_fc_du);
+      }
+    }
+    AssemblyReport total;
+    for (const auto& r : reports) {
+      total.plastic_points += r.plastic_points;
+      if (r.status != MaterialStatus::ok && (total.point < 0 || r.point < total.point)) {
+        total.status = r.status;
+        total.point = r.point;
+        total.cell = r.cell;
+      }
+    }
+    return total;
+  }
+
+  /// Deformation gradient at point q of a table for displacements u (full DOF vector).
+  static Mat<Dim> deformation_gradient(const PointTable<Dim>& T, Index q, const Eigen::VectorXd& u) {
+    Mat<Dim> F = Mat<Dim>::Identity();
+    const auto ids = T.nodes(q);
+    const auto G = T.grads(q);
+    for (std::size_t a = 0; a < ids.size(); ++a)
+      F.noalias() += u.template segment<Dim>(ids[a] * Dim) * G.col(static_cast<Eigen::Index>(a)).transpose();
+    return F;
+  }
+
+ private:
+  struct Work {
+    Eigen::MatrixXd K;
+    Eigen::VectorXd f;
+    Eigen::Matrix<double, Dim, Eigen::Dynamic> t, t0, Q;
+    MaterialResponse resp;
+  };
+  using TangentD = Eigen::Matrix<double, Dim * Dim, Dim * Dim>;
+
+  // Cells: contiguous point ranges with the same cell id; local node lists (union of the points').
+  void build_cells() {
+    const PointTable<Dim>& T = *pts_;
+    cell_pt_.assign(1, 0);
+    cell_node_off_.assign(1, 0);
+    cell_nodes_.clear();
+    local_.assign(T.node.size(), 0);
+    std::vector<Index> mark(static_cast<std::size_t>(dofs_->num_nodes()), -1);
+    for (Index q = 0; q < T.size();) {
+      const Index c = T.cell[static_cast<std::size_t>(q)];
+      Index end = q;
+      const Index start_nodes = static_cast<Index>(cell_nodes_.size());
+      while (end < T.size() && T.cell[static_cast<std::size_t>(end)] == c) {
+        for (Index k = T.offset[static_cast<std::size_t>(end)];
+             k < T.offset[static_cast<std::size_t>(end) + 1]; ++k) {
+          const Index I = T.node[static_cast<std::size_t>(k)];
+          if (I < 0 || I >= dofs_->num_nodes())
+            raise("assembly: point ", end, " refers to node ", I, ", which does not exist");
+          auto& m = mark[static_cast<std::size_t>(I)];
+          if (m < start_nodes) {
+            m = static_cast<Index>(cell_nodes_.size());
+            cell_nodes_.push_back(I);
+          }
+          local_[static_cast<std::size_t>(k)] = static_cast<std::int32_t>(m - start_nodes);
+        }
+        ++end;
+      }
+      cell_pt_.push_back(end);
+      cell_node_off_.push_back(static_cast<Index>(cell_nodes_.size()));
+      q = end;
+    }
+    if (centres_) {
+      for (Index q = 0; q < T.size(); ++q) {
+        const Index z = T.fbar_point[static_cast<std::size_t>(q)];
+        if (z < 0) continue;
+        const auto a = T.nodes(q), b = centres_->nodes(z);
+        if (!std::equal(a.begin(), a.end(), b.begin(), b.end()))
+          raise("assembly: F-bar centre point ", z, " does not have the nodes of point ", q);
+      }
+    }
+  }
+
+  void build_pattern() {
+    const DofMap<Dim>& D = *dofs_;
+    const Index nn = D.num_nodes();
+    // Node adjacency from cells.
+    std::vector<std::vector<Index>> adj(static_cast<std::size_t>(nn));
+    for (Index c = 0; c < num_cells(); ++c) {
+      const auto nodes = cell_nodes(c);
+      for (Index A : nodes)
+        for (Index B : nodes) adj[static_cast<std::size_t>(A)].push_back(B);
+    }
+    for (auto& a : adj) {
+      std::sort(a.begin(), a.end());
+      a.erase(std::unique(a.begin(), a.end()), a.end());
+    }
+    auto free_comps = [&](Index node) {
+      int k = 0;
+      for (int i = 0; i < Dim; ++i) k += D.eq(node, i) >= 0;
+      return k;
+    };
+    const Index neq = D.num_equations();
+    K_.resize(neq, neq);
+    std::vector<Index> col_nnz(static_cast<std::size_t>(neq), 0);
+    Index nnz = 0;
+    for (Index B = 0; B < nn; ++B) {
+      Index rows = 0;
+      for (Index A : adj[static_cast<std::size_t>(B)]) rows += free_comps(A);
+      for (int k = 0; k < Dim; ++k)
+        if (D.eq(B, k) >= 0) {
+          col_nnz[static_cast<std::size_t>(D.eq(B, k))] = rows;
+          nnz += rows;
+        }
+    }
+    K_.resizeNonZeros(nnz);
+    auto* outer = K_.outerIndexPtr();
+    auto* inner = K_.innerIndexPtr();
+    outer[0] = 0;
+    for (Index j = 0; j < neq; ++j)
+      outer[j + 1] = outer[j] + static_cast<int>(col_nnz[static_cast<std::size_t>(j)]);
+    for (Index B = 0; B < nn; ++B)
+      for (int k = 0; k < Dim; ++k) {
+        const Index j = D.eq(B, k);
+        if (j < 0) continue;
+        int p = outer[j];
+        for (Index A : adj[static_cast<std::size_t>(B)])
+          for (int i = 0; i < Dim; ++i)
+            if (D.eq(A, i) >= 0) inner[p++] = static_cast<int>(D.eq(A, i));
+      }
+    std::fill(K_.valuePtr(), K_.valuePtr() + nnz, 0.0);
+    // Offsets of each (a, b) block of each cell relative to the start of B's columns.
+    block_off_.assign(1, 0);
+    rel_.clear();
+    for (Index c = 0; c < num_cells(); ++c) {
+      const auto nodes = cell_nodes(c);
+      for (Index B : nodes) {
+        Index j = -1;
+        for (int k = 0; k < Dim && j < 0; ++k) j = D.eq(B, k);
+        for (Index A : nodes) {
+          Index first = -1;
+          for (int i = 0; i < Dim && first < 0; ++i) first = D.eq(A, i);
+          if (j < 0 || first < 0) {
+            rel_.push_back(-1);
+            continue;
+          }
+          const int* b = inner + outer[j];
+          const int* e = inner + outer[j + 1];
+          const int* it = std::lower_bound(b, e, static_cast<int>(first));
+          MELD_ASSERT(it != e && *it == first, "assembly pattern is missing a block");
+          rel_.push_back(static_cast<std::int32_t>(it - b));
+        }
+      }
+      block_off_.push_back(static_cast<Index>(rel_.size()));
+    }
+  }
+
+  // Greedy colouring: no two cells of one colour share a node.
+  void colour_cells() {
+    colours_.clear();
+    std::vector<std::vector<Index>> node_cells(static_cast<std::size_t>(dofs_->num_nodes()));
+    for (Index c = 0; c < num_cells(); ++c)
+      for (Index I : cell_nodes(c)) node_cells[static_cast<std::size_t>(I)].push_back(c);
+    std::vector<int> colour(static_cast<std::size_t>(num_cells()), -1);
+    std::vector<char> used;
+    for (Index c = 0; c < num_cells(); ++c) {
+      used.assign(colours_.size() + 1, 0);
+      for (Index I : cell_nodes(c))
+        for (Index o : node_cells[static_cast<std::size_t>(I)])
+          if (colour[static_cast<std::size_t>(o)] >= 0)
+            used[static_cast<std::size_t>(colour[static_cast<std::size_t>(o)])] = 1;
+      int k = 0;
+      while (used[static_cast<std::size_t>(k)]) ++k;
+      colour[static_cast<std::size_t>(c)] = k;
+      if (k == static_cast<int>(colours_.size())) colours_.emplace_back();
+      colours_[static_cast<std::size_t>(k)].push_back(c);
+    }
+  }
+
+  std::span<const Index> cell_nodes(Index c) const {
+    const auto b = static_cast<std::size_t>(cell_node_off_[static_cast<std::size_t>(c)]);
+    const auto e = static_cast<std::size_t>(cell_node_off_[static_cast<std::size_t>(c) + 1]);
+    return {cell_nodes_.data() + b, e - b};
+  }
+
+  template <class Material>
+  void assemble_cell(const Material& material, Index c, const Eigen::VectorXd& u,
+                     std::span<const typename Material::State> old_states,
+                     std::span<typename Material::State> new_states, Tangent tangent, Work& w,
+                     AssemblyReport& rep) const {
+    const PointTable<Dim>& T = *pts_;
+    const auto nodes = cell_nodes(c);
+    const int nc = static_cast<int>(nodes.size());
+    const int m = nc * Dim;
+    w.f.setZero(m);
+    if (tangent == Tangent::compute) w.K.setZero(m, m);
+    Mat<Dim> P;
+    TangentD A;
+    for (Index q = cell_pt_[static_cast<std::size_t>(c)]; q < cell_pt_[static_cast<std::size_t>(c) + 1];
+         ++q) {
+      const auto G = T.grads(q);
+      const int n = T.num_nodes(q);
+      const Index off = T.offset[static_cast<std::size_t>(q)];
+      const Mat<Dim> F = deformation_gradient(T, q, u);
+      const Index z = centres_ ? T.fbar_point[static_cast<std::size_t>(q)] : Index(-1);
+      // F-bar: Fbar = c F with c = (J0 / J)^(1/Dim), J0 = det F at the cell centre.
+      double cf = 1.0;
+      Mat<Dim> F0;
+      if (z >= 0) {
+        F0 = deformation_gradient(*centres_, z, u);
+        const double J = F.determinant(), J0 = F0.determinant();
+        if (!(J > 0.0) || !(J0 > 0.0)) {
+          record(rep, MaterialStatus::inverted, q, c);
+          continue;
+        }
+        cf = std::pow(J0 / J, 1.0 / Dim);
+      }
+      const Mat<Dim> Fm = cf * F;
+      const auto status =
+          material.update(embed_deformation_gradient<Dim>(Fm), old_states[static_cast<std::size_t>(q)],
+                          new_states[static_cast<std::size_t>(q)], w.resp, tangent);
+      if (status != MaterialStatus::ok) {
+        record(rep, status, q, c);
+        continue;
+      }
+      rep.plastic_points += w.resp.plastic;
+      restrict_response<Dim>(w.resp, P, A);
+      const double wq = T.weight[static_cast<std::size_t>(q)];
+      // f = int g P grad N with g = c^(1 - Dim) (g = 1 without F-bar).
+      const double g = z >= 0 ? std::pow(cf, 1 - Dim) : 1.0;
+      const Eigen::Matrix<double, Dim, Eigen::Dynamic> PG = (wq * g) * P * G;
+      for (int a = 0; a < n; ++a) w.f.template segment<Dim>(local(off + a) * Dim) += PG.col(a);
+      if (tangent == Tangent::skip) continue;
+      const double s = wq * g * cf;
+      for (int a = 0; a < n; ++a) {
+        // Ma(i, k + Dim L) = sum_J G(J, a) A(i + Dim J, k + Dim L)
+        Eigen::Matrix<double, Dim, Dim* Dim> Ma = Eigen::Matrix<double, Dim, Dim * Dim>::Zero();
+        for (int J = 0; J < Dim; ++J) Ma.noalias() += G(J, a) * A.template middleRows<Dim>(Dim * J);
+        const int ra = local(off + a) * Dim;
+        for (int b = 0; b < n; ++b) {
+          Mat<Dim> blk = Mat<Dim>::Zero();
+          for (int L = 0; L < Dim; ++L) blk.noalias() += G(L, b) * Ma.template middleCols<Dim>(Dim * L);
+          w.K.template block<Dim, Dim>(ra, local(off + b) * Dim) += s * blk;
+        }
+      }
+      if (z >= 0) {
+        // Linearisation of c and g: delta = dc / c = (1/Dim) (F0^{-T} : dF0 - F^{-T} : dF),
+        // K_{ai,bk} += w g Q^a_i (1/Dim) (t0_b - t_b)_k with Q^a = (c (A : F) + (1 - Dim) P) grad N_a.
+        const Mat<Dim> FinvT = F.inverse().transpose(), F0invT = F0.inverse().transpose();
+        const auto G0 = centres_->grads(z);
+        w.t = FinvT * G;
+        w.t0 = F0invT * G0;
+        Eigen::Matrix<double, Dim * Dim, 1> AF =
+            A * Eigen::Map<const Eigen::Matrix<double, Dim * Dim, 1>>(F.data());
+        const Mat<Dim> S = cf * Eigen::Map<const Mat<Dim>>(AF.data()) + (1.0 - Dim) * P;
+        w.Q = S * G;
+        const double s2 = wq * g / Dim;
+        for (int a = 0; a < n; ++a)
+          for (int b = 0; b < n; ++b)
+            w.K.template block<Dim, Dim>(local(off + a) * Dim, local(off + b) * Dim).noalias() +=
+                s2 * w.Q.col(a) * (w.t0.col(b) - w.t.col(b)).transpose();
+      }
+    }
+  }
+
+  void scatter_cell(Index c, const Work& w, Eigen::VectorXd& f_int, Tangent tangent,
+                    const Eigen::VectorXd* du_c, Eigen::VectorXd* k_fc_du) {
+    const DofMap<Dim>& D = *dofs_;
+    const auto nodes = cell_nodes(c);
+    const int nc = static_cast<int>(nodes.size());
+    for (int a = 0; a < nc; ++a)
+      f_int.template segment<Dim>(nodes[static_cast<std::size_t>(a)] * Dim) +=
+          w.f.template segment<Dim>(a * Dim);
+    if (tangent == Tangent::skip) return;
+    const auto* outer = K_.outerIndexPtr();
+    double* val = K_.valuePtr();
+    const std::int32_t* rel = rel_.data() + block_off_[static_cast<std::size_t>(c)];
+    for (int b = 0; b < nc; ++b) {
+      const Index B = nodes[static_cast<std::size_t>(b)];
+      for (int a = 0; a < nc; ++a) {
+        const Index A = nodes[static_cast<std::size_t>(a)];
+        const std::int32_t r = rel[b * nc + a];
+        for (int k = 0; k < Dim; ++k) {
+          const Index j = D.eq(B, k);
+          if (j < 0) {
+            if (du_c && k_fc_du) {
+              const double d = (*du_c)[B * Dim + k];
+              if (d != 0.0)
+                for (int i = 0; i < Dim; ++i) {
+                  const Index ei = D.eq(A, i);
+                  if (ei >= 0) (*k_fc_du)[ei] += w.K(a * Dim + i, b * Dim + k) * d;
+                }
+            }
+            continue;
+          }
+          if (r < 0) continue;
+          double* col = val + outer[j] + r;
+          int p = 0;
+          for (int i = 0; i < Dim; ++i)
+            if (D.eq(A, i) >= 0) col[p++] += w.K(a * Dim + i, b * Dim + k);
+        }
+      }
+    }
+  }
+
+  int local(Index k) const { return local_[static_cast<std::size_t>(k)]; }
+
+  static void record(AssemblyReport& rep, MaterialStatus s, Index q, Index c) {
+    if (rep.point < 0 || q < rep.point) {
+      rep.status = s;
+      rep.point = q;
+      rep.cell = c;
+    }
+  }
+
+  const PointTable<Dim>* pts_;
+  const PointTable<Dim>* centres_;
+  const DofMap<Dim>* dofs_;
+  std::vector<Index> cell_pt_, cell_node_off_, cell_nodes_, block_off_;
+  std::vector<std::int32_t> local_, rel_;
+  std::vector<std::vector<Index>> colours_;
+  SparseMatrix K_;
+  std::vector<Work> work_;
+};
+
+}  // namespace meld

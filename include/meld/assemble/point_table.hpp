@@ -1,0 +1,102 @@
+#pragma once
+/// @file
+/// Integration points described the same way for FE and EFG: weight, node list, shape-function
+/// values and reference gradients. The total-Lagrangian assembly runs over such a table and does
+/// not care where a point came from.
+
+#include <meld/core/error.hpp>
+#include <meld/core/types.hpp>
+#include <meld/fe/element.hpp>
+#include <meld/fe/gauss.hpp>
+#include <meld/mesh/mesh.hpp>
+
+#include <span>
+#include <vector>
+
+namespace meld {
+
+/// Integration points in compressed rows: point q couples nodes `node[offset[q] .. offset[q+1])`,
+/// with values `N` and reference gradients `dN` (`Dim x total`, one column per (point, node)).
+/// `fbar_point[q]` names the point of `fbar` (the cell-centre table) that supplies `F_0` for the
+/// F-bar method, or -1 (no F-bar: EFG points, or F-bar off).
+template <int Dim>
+struct PointTable {
+  std::vector<Index> offset{0};
+  std::vector<Index> node;
+  Eigen::VectorXd N;
+  PointMatrix<Dim> dN;
+  std::vector<double> weight;  ///< quadrature weight times det J, in the reference configuration
+  std::vector<Vec<Dim>> X;     ///< reference position of each point
+  std::vector<Index> cell;     ///< the element or background cell the point belongs to
+  std::vector<Index> fbar_point;
+
+  Index size() const { return static_cast<Index>(weight.size()); }
+  int num_nodes(Index q) const { return static_cast<int>(offset[q + 1] - offset[q]); }
+  std::span<const Index> nodes(Index q) const {
+    return {node.data() + offset[static_cast<std::size_t>(q)], static_cast<std::size_t>(num_nodes(q))};
+  }
+  auto grads(Index q) const { return dN.middleCols(offset[static_cast<std::size_t>(q)], num_nodes(q)); }
+  auto values(Index q) const { return N.segment(offset[static_cast<std::size_t>(q)], num_nodes(q)); }
+  double total_weight() const {
+    double s = 0.0;
+    for (double w : weight) s += w;
+    return s;
+  }
+
+  /// Append a point; `n` (n) values and `g` (Dim x n) gradients for the nodes `ids`.
+  template <class Ids, class Values, class Grads>
+  void add(double w, const Vec<Dim>& x, Index owner, const Ids& ids, const Values& n, const Grads& g,
+           Index fbar = -1) {
+    const auto k = static_cast<Index>(ids.size());
+    const Index start = offset.back();
+    node.insert(node.end(), ids.begin(), ids.end());
+    offset.push_back(start + k);
+    if (N.size() < start + k) {
+      const Index cap = std::max<Index>(start + k, 2 * N.size());
+      N.conservativeResize(cap);
+      dN.conservativeResize(Dim, cap);
+    }
+    N.segment(start, k) = n;
+    dN.middleCols(start, k) = g;
+    weight.push_back(w);
+    X.push_back(x);
+    cell.push_back(owner);
+    fbar_point.push_back(fbar);
+  }
+  /// Drop spare capacity once the table is complete.
+  void shrink() {
+    N.conservativeResize(offset.back());
+    dN.conservativeResize(Dim, offset.back());
+  }
+};
+
+/// FE integration points of the given cells with an `order`^Dim Gauss rule. With `fbar`, also
+/// fills `centres` with one centre point per cell and links every Gauss point to it.
+/// Raises meld::Error naming the element if det J is not positive at a Gauss point.
+template <int Dim>
+void add_fe_points(const Mesh<Dim>& mesh, std::span<const Index> cells, int order, PointTable<Dim>& table,
+                   PointTable<Dim>* centres = nullptr) {
+  const TensorGauss<Dim> rule(order);
+  Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
+  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
+  for (Index e : cells) {
+    const auto Xe = mesh.cell_coordinates(e);
+    const auto& ids = mesh.cells[static_cast<std::size_t>(e)];
+    Index centre = -1;
+    if (centres) {
+      const double detJ = cell_shape_gradients<Dim>(Xe, Vec<Dim>::Zero(), N, dN);
+      if (!(detJ > 0.0)) raise("element ", mesh.cell_id(e), ": det J = ", detJ, " at its centre");
+      centre = centres->size();
+      centres->add(detJ * (1 << Dim), Xe * N, e, ids, N, dN);
+    }
+    for (int q = 0; q < rule.size(); ++q) {
+      const double detJ = cell_shape_gradients<Dim>(Xe, rule.points[static_cast<std::size_t>(q)], N, dN);
+      if (!(detJ > 0.0))
+        raise("element ", mesh.cell_id(e), " is inverted or degenerate: det J = ", detJ, " at Gauss point ",
+              q);
+      table.add(rule.weights[static_cast<std::size_t>(q)] * detJ, Xe * N, e, ids, N, dN, centre);
+    }
+  }
+}
+
+}  // namespace meld
