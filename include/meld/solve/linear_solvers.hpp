@@ -1,0 +1,266 @@
+#pragma once
+/// @file
+/// Linear-solver policies (concept meld::LinearSolver) over Eigen's sparse solvers. Each keeps its
+/// symbolic analysis while the sparsity pattern is unchanged and reports a failed factorisation
+/// or solve as a status, never by throwing.
+
+#include <meld/core/types.hpp>
+
+#include <Eigen/IterativeLinearSolvers>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+#include <Eigen/SparseLU>
+
+#include <concepts>
+#include <string_view>
+
+#if defined(MELD_HAVE_CHOLMOD)
+#include <Eigen/CholmodSupport>
+#endif
+
+namespace meld {
+
+/// Outcome of a linear-solver call.
+enum class SolverStatus {
+  ok,
+  factorization_failed,  ///< singular or (for a Cholesky-type solver) indefinite matrix
+  not_converged,         ///< an iterative solver hit its iteration limit
+  invalid,               ///< wrong sizes or a call before factorize()
+};
+
+constexpr std::string_view to_string(SolverStatus s) noexcept {
+  switch (s) {
+    case SolverStatus::ok:
+      return "ok";
+    case SolverStatus::factorization_failed:
+      return "factorization_failed";
+    case SolverStatus::not_converged:
+      return "not_converged";
+    case SolverStatus::invalid:
+      return "invalid";
+  }
+  return "unknown";
+}
+
+/// A sparse linear solver for the reduced tangent system `K x = b` (column-major, full storage).
+/// `symmetric_only` solvers assume `K = K^T` (no F-bar). docs/concepts.md#linearsolver.
+template <class S>
+concept LinearSolver = requires(S s, const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b,
+                                Eigen::VectorXd& x) {
+  typename S::Params;
+  requires std::constructible_from<S, typename S::Params>;
+  { S::name } -> std::convertible_to<std::string_view>;
+  { S::symmetric_only } -> std::convertible_to<bool>;
+  { s.analyze(K) } -> std::same_as<SolverStatus>;
+  { s.factorize(K) } -> std::same_as<SolverStatus>;
+  { s.solve(b, x) } -> std::same_as<SolverStatus>;
+};
+
+namespace detail {
+
+/// Symbolic analysis once per pattern: re-analyse only when the pattern (sizes, nnz) changes.
+struct PatternKey {
+  Eigen::Index rows = -1, nnz = -1;
+  const void* outer = nullptr;
+  bool same(const Eigen::SparseMatrix<double>& K) const {
+    return rows == K.rows() && nnz == K.nonZeros() && outer == static_cast<const void*>(K.outerIndexPtr());
+  }
+  void set(const Eigen::SparseMatrix<double>& K) {
+    rows = K.rows();
+    nnz = K.nonZeros();
+    outer = K.outerIndexPtr();
+  }
+};
+
+template <class Eigen_solver>
+SolverStatus direct_factorize(Eigen_solver& s, PatternKey& key, const Eigen::SparseMatrix<double>& K) {
+  if (!key.same(K)) {
+    s.analyzePattern(K);
+    key.set(K);
+  }
+  s.factorize(K);
+  return s.info() == Eigen::Success ? SolverStatus::ok : SolverStatus::factorization_failed;
+}
+
+}  // namespace detail
+
+/// Sparse LDL^T (Eigen SimplicialLDLT, AMD ordering): the default. Copes with the symmetric
+/// indefinite tangents past a limit point; reports a zero pivot as factorization_failed.
+class SimplicialLDLT {
+ public:
+  struct Params {};
+  static constexpr std::string_view name = "ldlt";
+  static constexpr bool symmetric_only = true;
+  SimplicialLDLT() = default;
+  explicit SimplicialLDLT(Params) {}
+  SimplicialLDLT(const SimplicialLDLT&) {}
+  SimplicialLDLT& operator=(const SimplicialLDLT&) {
+    key_ = {};
+    return *this;
+  }
+
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    s_.analyzePattern(K);
+    key_.set(K);
+    return SolverStatus::ok;
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    auto st = detail::direct_factorize(s_, key_, K);
+    if (st == SolverStatus::ok) {
+      // Eigen reports success with exact zero pivots; treat a vanishing pivot as singular.
+      const auto& D = s_.vectorD();
+      const double scale = D.cwiseAbs().maxCoeff();
+      if (!(D.cwiseAbs().minCoeff() > 1e-14 * scale)) st = SolverStatus::factorization_failed;
+    }
+    factored_ = st == SolverStatus::ok;
+    return st;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
+    x = s_.solve(b);
+    return x.allFinite() ? SolverStatus::ok : SolverStatus::factorization_failed;
+  }
+  /// Number of negative pivots of the last factorisation (the tangent's negative eigenvalues).
+  Eigen::Index negative_pivots() const { return factored_ ? (s_.vectorD().array() < 0.0).count() : -1; }
+
+ private:
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::AMDOrdering<int>> s_;
+  detail::PatternKey key_;
+  bool factored_ = false;
+};
+
+/// Sparse LU (Eigen SparseLU, COLAMD ordering): for the unsymmetric F-bar tangent.
+class SparseLU {
+ public:
+  struct Params {};
+  static constexpr std::string_view name = "lu";
+  static constexpr bool symmetric_only = false;
+  SparseLU() = default;
+  explicit SparseLU(Params) {}
+  SparseLU(const SparseLU&) {}
+  SparseLU& operator=(const SparseLU&) {
+    key_ = {};
+    return *this;
+  }
+
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    s_.analyzePattern(K);
+    key_.set(K);
+    return SolverStatus::ok;
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    const auto st = detail::direct_factorize(s_, key_, K);
+    factored_ = st == SolverStatus::ok;
+    return st;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
+    x = s_.solve(b);
+    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
+                                                          : SolverStatus::factorization_failed;
+  }
+
+ private:
+  Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> s_;
+  detail::PatternKey key_;
+  bool factored_ = false;
+};
+
+/// Conjugate gradients with an incomplete-Cholesky preconditioner (Eigen IncompleteCholesky).
+/// For symmetric positive-definite tangents (elastic and moderately plastic states).
+class ConjugateGradient {
+ public:
+  struct Params {
+    double tolerance = 1e-10;  ///< relative residual
+    int max_iterations = 5000;
+  };
+  static constexpr std::string_view name = "cg";
+  static constexpr bool symmetric_only = true;
+  ConjugateGradient() : ConjugateGradient(Params{}) {}
+  explicit ConjugateGradient(Params p) : p_(p) { configure(); }
+  ConjugateGradient(const ConjugateGradient& o) : p_(o.p_) { configure(); }
+  ConjugateGradient& operator=(const ConjugateGradient& o) {
+    p_ = o.p_;
+    key_ = {};
+    configure();
+    return *this;
+  }
+
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    s_.analyzePattern(K);
+    key_.set(K);
+    return SolverStatus::ok;
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    if (!key_.same(K)) analyze(K);
+    s_.factorize(K);
+    factored_ = s_.info() == Eigen::Success;
+    return factored_ ? SolverStatus::ok : SolverStatus::factorization_failed;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
+    x = s_.solve(b);
+    iterations_ = static_cast<int>(s_.iterations());
+    if (s_.info() != Eigen::Success || !x.allFinite()) return SolverStatus::not_converged;
+    return SolverStatus::ok;
+  }
+  int iterations() const { return iterations_; }
+
+ private:
+  void configure() {
+    s_.setTolerance(p_.tolerance);
+    s_.setMaxIterations(p_.max_iterations);
+  }
+  Params p_;
+  Eigen::ConjugateGradient<Eigen::SparseMatrix<double>, Eigen::Lower | Eigen::Upper,
+                           Eigen::IncompleteCholesky<double, Eigen::Lower, Eigen::AMDOrdering<int>>>
+      s_;
+  detail::PatternKey key_;
+  bool factored_ = false;
+  int iterations_ = 0;
+};
+
+#if defined(MELD_HAVE_CHOLMOD)
+/// Supernodal LL^T from SuiteSparse CHOLMOD (through Eigen's CholmodSupport), when present.
+/// Positive definite only: past a limit point the factorisation fails and is reported as such.
+class Cholmod {
+ public:
+  struct Params {};
+  static constexpr std::string_view name = "cholmod";
+  static constexpr bool symmetric_only = true;
+  Cholmod() = default;
+  explicit Cholmod(Params) {}
+  Cholmod(const Cholmod&) {}
+  Cholmod& operator=(const Cholmod&) {
+    key_ = {};
+    return *this;
+  }
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    s_.analyzePattern(K);
+    key_.set(K);
+    return SolverStatus::ok;
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    const auto st = detail::direct_factorize(s_, key_, K);
+    factored_ = st == SolverStatus::ok;
+    return st;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
+    x = s_.solve(b);
+    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
+                                                          : SolverStatus::factorization_failed;
+  }
+
+ private:
+  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> s_;
+  detail::PatternKey key_;
+  bool factored_ = false;
+};
+#endif
+
+static_assert(LinearSolver<SimplicialLDLT>);
+static_assert(LinearSolver<SparseLU>);
+static_assert(LinearSolver<ConjugateGradient>);
+
+}  // namespace meld

@@ -1,0 +1,256 @@
+#pragma once
+/// @file
+/// Quasi-static load stepping with Newton-Raphson and the consistent tangent on a fixed
+/// discretisation (a point table + DOF map), with automatic step cut-back. The hybrid solver
+/// drives this engine and swaps the discretisation between steps.
+
+#include <meld/assemble/assembler.hpp>
+#include <meld/assemble/dof_map.hpp>
+#include <meld/assemble/point_table.hpp>
+#include <meld/core/concepts.hpp>
+#include <meld/core/error.hpp>
+#include <meld/solve/linear_solvers.hpp>
+
+#include <cmath>
+#include <functional>
+#include <string>
+#include <vector>
+
+namespace meld {
+
+/// A prescribed displacement: component `component` of every node of `nodes` equals
+/// `value(lambda, X)` at load factor `lambda` (X the node's reference position).
+template <int Dim>
+struct Dirichlet {
+  std::string name;  ///< for messages, usually the node set's name
+  std::vector<Index> nodes;
+  int component = 0;
+  std::function<double(double, const Vec<Dim>&)> value;
+
+  /// `u_k = lambda * amplitude` on the nodes.
+  static Dirichlet linear(std::string set_name, std::vector<Index> ids, int k, double amplitude) {
+    return {std::move(set_name), std::move(ids), k,
+            [amplitude](double l, const Vec<Dim>&) { return l * amplitude; }};
+  }
+  /// `u_k = 0` on the nodes.
+  static Dirichlet fixed(std::string set_name, std::vector<Index> ids, int k) {
+    return {std::move(set_name), std::move(ids), k, [](double, const Vec<Dim>&) { return 0.0; }};
+  }
+};
+
+/// Newton-Raphson and cut-back controls.
+struct NewtonParams {
+  double tolerance = 1e-8;          ///< |r| <= tolerance * reference force (reactions)
+  double energy_tolerance = 1e-14;  ///< |du . r| <= energy_tolerance * |du_0 . r_0|
+  int max_iterations = 25;
+  int max_cutbacks = 8;            ///< bisections of one step before giving up
+  double divergence_factor = 1e4;  ///< residual growth over the first one that counts as divergence
+};
+
+/// What happened in one Newton solve (one sub-step).
+struct NewtonReport {
+  bool converged = false;
+  int iterations = 0;
+  std::vector<double> residuals;  ///< relative residual norm after each iteration
+  std::vector<double> energies;   ///< |du . r| relative to the first iteration
+  std::string failure;            ///< why it failed, empty if converged
+};
+
+/// One load step, possibly in several sub-steps after cut-backs.
+struct StepReport {
+  double lambda_begin = 0, lambda_end = 0;
+  int iterations = 0;  ///< total Newton iterations over the sub-steps
+  int substeps = 0;
+  int cutbacks = 0;
+  NewtonReport last;  ///< the final sub-step's Newton history
+};
+
+/// Load stepping on one discretisation.
+template <int Dim, ConstitutiveModel Material, LinearSolver Solver>
+class StaticSolver {
+ public:
+  using State = typename Material::State;
+
+  StaticSolver(const PointTable<Dim>& points, const PointTable<Dim>* fbar_centres, DofMap<Dim> dofs,
+               std::vector<Dirichlet<Dim>> bcs, PointMatrix<Dim> X, Material material,
+               Solver solver = Solver{}, NewtonParams params = {})
+      : points_(&points),
+        centres_(fbar_centres),
+        dofs_(std::move(dofs)),
+        bcs_(std::move(bcs)),
+        X_(std::move(X)),
+        material_(std::move(material)),
+        solver_(std::move(solver)),
+        params_(params) {
+    if (fbar_centres && Solver::symmetric_only)
+      raise("the F-bar tangent is unsymmetric: use an LU-type linear solver (e.g. --solver lu), not '",
+            Solver::name, "'");
+    dofs_.finalize();
+    assembler_ = std::make_unique<Assembler<Dim>>(*points_, centres_, dofs_);
+    u_.setZero(dofs_.num_dofs());
+    f_int_.setZero(dofs_.num_dofs());
+    state_.assign(static_cast<std::size_t>(points_->size()), material_.initial_state());
+    trial_ = state_;
+    solver_.analyze(assembler_->matrix());
+  }
+
+  const Eigen::VectorXd& displacement() const { return u_; }
+  const Eigen::VectorXd& internal_force() const { return f_int_; }
+  const std::vector<State>& states() const { return state_; }
+  const DofMap<Dim>& dofs() const { return dofs_; }
+  const Assembler<Dim>& assembler() const { return *assembler_; }
+  const Material& material() const { return material_; }
+  Solver& linear_solver() { return solver_; }
+  double load_factor() const { return lambda_; }
+  NewtonParams& newton_params() { return params_; }
+
+  /// Replace the converged state (used by history transfer after a change of discretisation).
+  void set_state(Eigen::VectorXd u, std::vector<State> states, double lambda) {
+    MELD_ASSERT(u.size() == dofs_.num_dofs() && static_cast<Index>(states.size()) == points_->size(),
+                "set_state sizes");
+    u_ = std::move(u);
+    state_ = std::move(states);
+    trial_ = state_;
+    lambda_ = lambda;
+  }
+
+  /// Sum of the internal nodal forces over `nodes` (the reaction on a node set), `Dim` components.
+  Vec<Dim> reaction(const std::vector<Index>& nodes) const {
+    Vec<Dim> r = Vec<Dim>::Zero();
+    for (Index I : nodes) r += f_int_.template segment<Dim>(I * Dim);
+    return r;
+  }
+
+  /// Advance the load factor to `lambda_target`, cutting the increment back by bisection when
+  /// Newton fails. Raises meld::Error (naming `step`) when it still fails after max_cutbacks
+  /// bisections; the state is then the last converged one.
+  StepReport advance(double lambda_target, int step) {
+    StepReport rep;
+    rep.lambda_begin = lambda_;
+    rep.lambda_end = lambda_target;
+    double dl = lambda_target - lambda_;
+    int depth = 0;
+    while (lambda_ < lambda_target - 1e-14 * std::abs(lambda_target)) {
+      const double to = std::min(lambda_ + dl, lambda_target);
+      NewtonReport nr = newton(to);
+      rep.iterations += nr.iterations;
+      if (nr.converged) {
+        lambda_ = to;
+        state_ = trial_;
+        ++rep.substeps;
+        rep.last = std::move(nr);
+        if (depth > 0) --depth, dl *= 2.0;  // grow back after a success
+        continue;
+      }
+      // Restore the last converged state and bisect.
+      u_ = u_converged_;
+      trial_ = state_;
+      if (++rep.cutbacks > params_.max_cutbacks || ++depth > params_.max_cutbacks) {
+        assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+        trial_ = state_;
+        raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target,
+              "): no convergence after ", params_.max_cutbacks, " cut-backs, stuck at load factor ", lambda_,
+              " with increment ", dl, ": ", nr.failure);
+      }
+      dl *= 0.5;
+    }
+    return rep;
+  }
+
+  /// Newton-Raphson from the converged state at the current load factor to `lambda_to`.
+  NewtonReport newton(double lambda_to) {
+    NewtonReport r;
+    u_converged_ = u_;
+    // Prescribed increments on the constrained DOFs.
+    Eigen::VectorXd du_c = Eigen::VectorXd::Zero(dofs_.num_dofs());
+    for (const auto& bc : bcs_)
+      for (Index I : bc.nodes) {
+        const Index d = I * Dim + bc.component;
+        du_c[d] = bc.value(lambda_to, X_.col(I)) - u_[d];
+      }
+    Eigen::VectorXd kdu, du, rhs;
+    const Index neq = dofs_.num_equations();
+    double e0 = 0.0;
+    for (int it = 0; it <= params_.max_iterations; ++it) {
+      const bool predictor = it == 0;
+      const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute,
+                                          predictor ? &du_c : nullptr, predictor ? &kdu : nullptr);
+      if (!a.ok()) {
+        r.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
+        return r;
+      }
+      // Residual on the free DOFs (no external forces: the loading is by prescribed displacements).
+      rhs.resize(neq);
+      for (Index d = 0; d < dofs_.num_dofs(); ++d)
+        if (dofs_.eq(d) >= 0) rhs[dofs_.eq(d)] = -f_int_[d];
+      double ref = 0.0, free_norm = rhs.norm();
+      for (Index d = 0; d < dofs_.num_dofs(); ++d)
+        if (dofs_.eq(d) < 0) ref += f_int_[d] * f_int_[d];
+      ref = std::sqrt(ref);
+      if (!predictor) {
+        const double rel = free_norm / std::max(ref, 1e-300);
+        r.residuals.push_back(rel);
+        if (!std::isfinite(rel)) {
+          r.failure = "the residual is not finite";
+          return r;
+        }
+        const double e = r.energies.empty() ? 1.0 : r.energies.back();
+        if ((rel <= params_.tolerance || free_norm == 0.0) && e <= params_.energy_tolerance) {
+          r.converged = true;
+          return r;
+        }
+        if (it == params_.max_iterations) break;
+        if (r.residuals.size() > 2 && rel > params_.divergence_factor * r.residuals.front()) {
+          r.failure = detail::cat("Newton diverges: relative residual ", rel, " after ", it, " iterations");
+          return r;
+        }
+      } else {
+        rhs -= kdu;
+      }
+      if (auto st = solver_.factorize(assembler_->matrix()); st != SolverStatus::ok) {
+        r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(st));
+        return r;
+      }
+      if (auto st = solver_.solve(rhs, du); st != SolverStatus::ok) {
+        r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(st));
+        return r;
+      }
+      ++r.iterations;
+      // Energy norm of the correction, relative to the first one.
+      const double e = std::abs(du.dot(rhs));
+      if (predictor || e0 == 0.0) e0 = std::max(e, 1e-300);
+      r.energies.push_back(e / e0);
+      if (predictor) u_ += du_c;
+      dofs_.add_free(du, u_);
+    }
+    r.failure = detail::cat("no convergence in ", params_.max_iterations, " iterations (relative residual ",
+                            r.residuals.empty() ? 0.0 : r.residuals.back(), ")");
+    return r;
+  }
+
+ private:
+  const PointTable<Dim>* points_;
+  const PointTable<Dim>* centres_;
+  DofMap<Dim> dofs_;
+  std::vector<Dirichlet<Dim>> bcs_;
+  PointMatrix<Dim> X_;
+  Material material_;
+  Solver solver_;
+  NewtonParams params_;
+  std::unique_ptr<Assembler<Dim>> assembler_;
+  Eigen::VectorXd u_, u_converged_, f_int_;
+  std::vector<State> state_, trial_;
+  double lambda_ = 0.0;
+};
+
+/// A DOF map with every DOF of the boundary conditions constrained.
+template <int Dim>
+DofMap<Dim> make_dof_map(Index n_nodes, const std::vector<Dirichlet<Dim>>& bcs) {
+  DofMap<Dim> d(n_nodes);
+  for (const auto& bc : bcs)
+    for (Index I : bc.nodes) d.constrain(I, bc.component);
+  d.finalize();
+  return d;
+}
+
+}  // namespace meld
