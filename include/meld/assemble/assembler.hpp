@@ -76,7 +76,6 @@ class Assembler {
                           std::span<typename Material::State> new_states, Eigen::VectorXd& f_int,
                           Tangent tangent = Tangent::compute, const Eigen::VectorXd* du_prescribed = nullptr,
                           Eigen::VectorXd* k_fc_du = nullptr) {
-    const PointTable<Dim>& T = *pts_;
     MELD_ASSERT(u.size() == dofs_->num_dofs(), "assemble: u must be a full DOF vector");
     MELD_ASSERT(static_cast<Index>(old_states.size()) == T.size() &&
                     static_cast<Index>(new_states.size()) == T.size(),
@@ -120,6 +119,17 @@ class Assembler {
       }
     }
     return total;
+  }
+
+  /// The deformation gradient the material sees at point q: `F`, or `F-bar = (J0 / J)^(1/Dim) F`
+  /// for an F-bar point. Returns `F` unchanged if a determinant is not positive.
+  Mat<Dim> material_deformation_gradient(Index q, const Eigen::VectorXd& u) const {
+    const Mat<Dim> F = deformation_gradient(*pts_, q, u);
+    const Index z = centres_ ? pts_->fbar_point[static_cast<std::size_t>(q)] : Index(-1);
+    if (z < 0) return F;
+    const double J = F.determinant(), J0 = deformation_gradient(*centres_, z, u).determinant();
+    if (!(J > 0.0) || !(J0 > 0.0)) return F;
+    return std::pow(J0 / J, 1.0 / Dim) * F;
   }
 
   /// Deformation gradient at point q of a table for displacements u (full DOF vector).

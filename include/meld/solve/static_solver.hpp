@@ -45,6 +45,8 @@ struct NewtonParams {
   int max_iterations = 25;
   int max_cutbacks = 8;            ///< bisections of one step before giving up
   double divergence_factor = 1e4;  ///< residual growth over the first one that counts as divergence
+  int line_search_trials = 8;      ///< energy line-search trials per iteration (0: plain Newton)
+  double line_search_ratio = 0.8;  ///< accept a step when |G(s)| <= ratio |G(0)|
 };
 
 /// What happened in one Newton solve (one sub-step).
@@ -169,12 +171,36 @@ class StaticSolver {
         du_c[d] = bc.value(lambda_to, X_.col(I)) - u_[d];
       }
     Eigen::VectorXd kdu, du, rhs;
+    Eigen::VectorXd u_base, step = Eigen::VectorXd::Zero(dofs_.num_dofs());  // u = u_base + s * step
     const Index neq = dofs_.num_equations();
-    double e0 = 0.0;
+    double e0 = 0.0, g0 = 0.0, s = 1.0;
+    int searches = 0;
     for (int it = 0; it <= params_.max_iterations; ++it) {
       const bool predictor = it == 0;
       const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute,
                                           predictor ? &du_c : nullptr, predictor ? &kdu : nullptr);
+      // Line search on the last correction: back off when a material point fails, and (Crisfield's
+      // energy line search) when the residual along the correction has not dropped enough,
+      // G(s) = step . r(u_base + s step) against G(0).
+      if (!predictor && searches < params_.line_search_trials) {
+        double g = 0.0;
+        if (a.ok())
+          for (Index d = 0; d < dofs_.num_dofs(); ++d)
+            if (dofs_.eq(d) >= 0) g -= step[d] * f_int_[d];
+        const bool failed = !a.ok() || !std::isfinite(g);
+        if (failed || std::abs(g) > params_.line_search_ratio * std::abs(g0)) {
+          double s_new = failed ? 0.5 * s : s * g0 / (g0 - g);  // secant on G(s), G(0) = g0
+          if (!std::isfinite(s_new) || s_new < 0.1 * s || s_new > 1.0)
+            s_new = failed ? 0.5 * s : std::clamp(s_new, 0.1 * s, 1.0);
+          if (failed || std::abs(s_new - s) > 0.05 * s) {
+            s = s_new;
+            u_ = u_base + s * step;
+            ++searches;
+            --it;
+            continue;
+          }
+        }
+      }
       if (!a.ok()) {
         r.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
         return r;
@@ -194,7 +220,10 @@ class StaticSolver {
           r.failure = "the residual is not finite";
           return r;
         }
-        const double e = r.energies.empty() ? 1.0 : r.energies.back();
+        // Energy of the last correction, relative to the first one or, when the step starts in
+        // equilibrium with nothing to do, to the work of the internal forces.
+        const double e_ref = std::max(e0, std::abs(f_int_.dot(u_)));
+        const double e = r.energies.empty() ? 1.0 : r.energies.back() * e0 / std::max(e_ref, 1e-300);
         if ((rel <= params_.tolerance || free_norm == 0.0) && e <= params_.energy_tolerance) {
           r.converged = true;
           return r;
@@ -221,7 +250,13 @@ class StaticSolver {
       if (predictor || e0 == 0.0) e0 = std::max(e, 1e-300);
       r.energies.push_back(e / e0);
       if (predictor) u_ += du_c;
-      dofs_.add_free(du, u_);
+      u_base = u_;
+      step.setZero();
+      dofs_.add_free(du, step);
+      g0 = du.dot(rhs);
+      s = 1.0;
+      searches = 0;
+      u_ += step;
     }
     r.failure = detail::cat("no convergence in ", params_.max_iterations, " iterations (relative residual ",
                             r.residuals.empty() ? 0.0 : r.residuals.back(), ")");

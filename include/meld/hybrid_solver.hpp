@@ -1,0 +1,245 @@
+#pragma once
+/// @file
+/// meld::HybridSolver: one type that owns the discretisation of a body (mesh, FE elements, EFG
+/// background cells, supports, tables), its state (displacements, history per integration point)
+/// and the load-stepping loop. Each of its five template parameters is a policy (docs/design.md).
+
+#include <meld/assemble/assembler.hpp>
+#include <meld/assemble/point_table.hpp>
+#include <meld/core/concepts.hpp>
+#include <meld/core/error.hpp>
+#include <meld/io/vtu.hpp>
+#include <meld/material/stress_measures.hpp>
+#include <meld/material/tangent.hpp>
+#include <meld/mesh/mesh.hpp>
+#include <meld/solve/linear_solvers.hpp>
+#include <meld/solve/static_solver.hpp>
+
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <numeric>
+#include <string>
+#include <vector>
+
+namespace meld {
+
+/// The zone a cell belongs to.
+enum class Zone : int { fe = 0, efg = 1 };
+
+/// Values of the converged state at each integration point, for output and error estimation.
+struct PointFields {
+  Eigen::VectorXd eps_p;      ///< effective plastic strain
+  Eigen::VectorXd von_mises;  ///< von Mises equivalent of the Cauchy stress
+  std::vector<Mat<3>> tau;    ///< Kirchhoff stress
+};
+
+/// Adaptive coupled FE-EFG solver.
+/// @tparam Dim 2 (plane strain, quad4) or 3 (hex8)
+/// @tparam Weight the weight function / max-ent prior (a WeightFunction)
+/// @tparam Shape the shape-function family template, `Shape<Dim, Weight>` (MaxEnt or MLS)
+/// @tparam Material a ConstitutiveModel
+/// @tparam Solver a LinearSolver
+template <int Dim, class Weight, template <int, class> class Shape, class Material,
+          class Solver = SimplicialLDLT>
+class HybridSolver {
+  static_assert(is_supported_dim<Dim>,
+                "meld::HybridSolver: Dim must be 2 or 3 (see docs/design.md#policies)");
+  static_assert(WeightFunction<Weight>,
+                "meld::HybridSolver: the Weight parameter must model meld::WeightFunction "
+                "(value, slope, Params, name; see docs/concepts.md#weightfunction)");
+  static_assert(ShapeFunctionFamily<Shape<Dim, Weight>>,
+                "meld::HybridSolver: Shape<Dim, Weight> must model meld::ShapeFunctionFamily "
+                "(e.g. meld::MaxEnt or meld::MLS; see docs/concepts.md#shapefunctionfamily)");
+  static_assert(ConstitutiveModel<Material>,
+                "meld::HybridSolver: the Material parameter must model meld::ConstitutiveModel "
+                "(e.g. meld::J2FiniteStrain; see docs/concepts.md#constitutivemodel)");
+  static_assert(LinearSolver<Solver>,
+                "meld::HybridSolver: the Solver parameter must model meld::LinearSolver "
+                "(e.g. meld::SimplicialLDLT; see docs/concepts.md#linearsolver)");
+
+ public:
+  using Family = Shape<Dim, Weight>;
+  using State = typename Material::State;
+  using Engine = StaticSolver<Dim, Material, Solver>;
+
+  /// Every parameter of every policy, with defaults.
+  struct Params {
+    typename Material::Params material{};
+    typename Family::Params shape{};
+    typename Solver::Params solver{};
+    NewtonParams newton{};
+    struct Fe {
+      bool fbar = false;    ///< F-bar against volumetric locking (needs an LU-type solver)
+      int gauss_order = 2;  ///< Gauss points per direction in FE elements
+    } fe{};
+    struct Efg {
+      double dmax = 1.5;                   ///< support size factor d_max^a, d_I = dmax h_I
+      int gauss_order = Dim == 3 ? 3 : 4;  ///< Gauss points per direction in background cells
+    } efg{};
+  };
+
+  explicit HybridSolver(Mesh<Dim> mesh, Params params = {})
+      : mesh_(std::move(mesh)), params_(std::move(params)), material_(params_.material) {
+    mesh_.validate();
+    zones_.assign(static_cast<std::size_t>(mesh_.num_cells()), Zone::fe);
+    levels_.assign(static_cast<std::size_t>(mesh_.num_cells()), 0);
+  }
+
+  const Params& params() const { return params_; }
+  const Mesh<Dim>& mesh() const { return mesh_; }
+  Index num_nodes() const { return mesh_.num_nodes(); }
+  Index num_fe_cells() const {
+    return static_cast<Index>(std::count(zones_.begin(), zones_.end(), Zone::fe));
+  }
+  Index num_efg_cells() const { return mesh_.num_cells() - num_fe_cells(); }
+  const std::vector<Zone>& zones() const { return zones_; }
+  const std::vector<int>& levels() const { return levels_; }
+
+  /// `u_k = 0` on the nodes of a node set.
+  void fix(const std::string& node_set, int component) {
+    add_bc(Dirichlet<Dim>::fixed(node_set, mesh_.node_set(node_set), component));
+  }
+  /// `u_k = lambda * amplitude` on the nodes of a node set.
+  void prescribe(const std::string& node_set, int component, double amplitude) {
+    add_bc(Dirichlet<Dim>::linear(node_set, mesh_.node_set(node_set), component, amplitude));
+  }
+  /// `u_k = value(lambda, X)` on the nodes of a node set.
+  void prescribe(const std::string& node_set, int component,
+                 std::function<double(double, const Vec<Dim>&)> value) {
+    add_bc({node_set, mesh_.node_set(node_set), component, std::move(value)});
+  }
+
+  /// Solve for equilibrium at load factor `lambda` (the `step`-th step, for messages).
+  StepReport solve_to(double lambda, int step) {
+    ensure_engine();
+    return engine_->advance(lambda, step);
+  }
+
+  double load_factor() const { return engine_ ? engine_->load_factor() : 0.0; }
+  /// Nodal displacements, full DOF vector (node * Dim + k).
+  const Eigen::VectorXd& displacement() const {
+    ensure_engine();
+    return engine_->displacement();
+  }
+  /// Sum of internal forces over a node set (the reaction it carries).
+  Vec<Dim> reaction(const std::string& node_set) const {
+    ensure_engine();
+    return engine_->reaction(mesh_.node_set(node_set));
+  }
+  const PointTable<Dim>& points() const {
+    ensure_engine();
+    return points_;
+  }
+  const std::vector<State>& states() const {
+    ensure_engine();
+    return engine_->states();
+  }
+  Engine& engine() {
+    ensure_engine();
+    return *engine_;
+  }
+
+  /// Effective plastic strain, von Mises stress and Kirchhoff stress at every integration point.
+  PointFields point_fields() const {
+    ensure_engine();
+    const auto& u = engine_->displacement();
+    const auto& st = engine_->states();
+    PointFields pf;
+    const Index n = points_.size();
+    pf.eps_p.resize(n);
+    pf.von_mises.resize(n);
+    pf.tau.resize(static_cast<std::size_t>(n));
+    MaterialResponse resp;
+    for (Index q = 0; q < n; ++q) {
+      const Mat<3> F =
+          embed_deformation_gradient<Dim>(engine_->assembler().material_deformation_gradient(q, u));
+      State s = st[static_cast<std::size_t>(q)], s2 = s;
+      // Re-evaluate from the converged state: with the converged F the update returns the same state.
+      material_.update(F, s, s2, resp, Tangent::skip);
+      pf.eps_p[q] = Material::effective_plastic_strain(s);
+      pf.tau[static_cast<std::size_t>(q)] = resp.tau;
+      pf.von_mises[q] = von_mises(cauchy_stress(F, resp.tau));
+    }
+    return pf;
+  }
+
+  /// Write the current solution: point data displacement, effective_plastic_strain, von_mises
+  /// (integration-point values averaged to the nodes), cell data zone, level and the cell averages.
+  void write_vtu(const std::filesystem::path& path) const {
+    const auto pf = point_fields();
+    const Index nn = num_nodes(), nc = mesh_.num_cells();
+    Eigen::MatrixXd disp = Eigen::MatrixXd::Zero(3, nn);
+    const auto& u = displacement();
+    for (Index i = 0; i < nn; ++i) disp.col(i).head<Dim>() = u.template segment<Dim>(i * Dim);
+    Eigen::MatrixXd node_ep = Eigen::MatrixXd::Zero(1, nn), node_vm = node_ep, node_w = node_ep;
+    Eigen::MatrixXd cell_ep = Eigen::MatrixXd::Zero(1, nc), cell_vm = cell_ep, cell_w = cell_ep;
+    for (Index q = 0; q < points_.size(); ++q) {
+      const double w = points_.weight[static_cast<std::size_t>(q)];
+      const auto ids = points_.nodes(q);
+      const auto N = points_.values(q);
+      for (std::size_t a = 0; a < ids.size(); ++a) {
+        const double wa = w * std::max(N[static_cast<Eigen::Index>(a)], 0.0);
+        node_ep(0, ids[a]) += wa * pf.eps_p[q];
+        node_vm(0, ids[a]) += wa * pf.von_mises[q];
+        node_w(0, ids[a]) += wa;
+      }
+      const Index c = points_.cell[static_cast<std::size_t>(q)];
+      cell_ep(0, c) += w * pf.eps_p[q];
+      cell_vm(0, c) += w * pf.von_mises[q];
+      cell_w(0, c) += w;
+    }
+    node_ep = node_ep.cwiseQuotient(node_w.cwiseMax(1e-300));
+    node_vm = node_vm.cwiseQuotient(node_w.cwiseMax(1e-300));
+    cell_ep = cell_ep.cwiseQuotient(cell_w.cwiseMax(1e-300));
+    cell_vm = cell_vm.cwiseQuotient(cell_w.cwiseMax(1e-300));
+    Eigen::MatrixXd zone(1, nc), level(1, nc);
+    for (Index c = 0; c < nc; ++c) {
+      zone(0, c) = static_cast<double>(zones_[static_cast<std::size_t>(c)]);
+      level(0, c) = levels_[static_cast<std::size_t>(c)];
+    }
+    io::write_vtu<Dim>(
+        path, mesh_.nodes, mesh_.cells,
+        {{"displacement", disp}, {"effective_plastic_strain", node_ep}, {"von_mises", node_vm}},
+        {{"zone", zone}, {"level", level}, {"effective_plastic_strain", cell_ep}, {"von_mises", cell_vm}});
+  }
+
+ private:
+  void add_bc(Dirichlet<Dim> bc) {
+    if (bc.component < 0 || bc.component >= Dim)
+      raise("boundary condition on '", bc.name, "': component ", bc.component, " does not exist in ", Dim,
+            "D");
+    if (engine_) raise("boundary conditions must be set before the first step");
+    bcs_.push_back(std::move(bc));
+  }
+
+  void ensure_engine() const {
+    if (engine_) return;
+    auto& self = const_cast<HybridSolver&>(*this);
+    self.build_discretisation();
+  }
+
+  void build_discretisation() {
+    points_ = {};
+    centres_ = {};
+    std::vector<Index> fe;
+    for (Index c = 0; c < mesh_.num_cells(); ++c)
+      if (zones_[static_cast<std::size_t>(c)] == Zone::fe) fe.push_back(c);
+    add_fe_points<Dim>(mesh_, fe, params_.fe.gauss_order, points_, params_.fe.fbar ? &centres_ : nullptr);
+    points_.shrink();
+    engine_ = std::make_unique<Engine>(points_, params_.fe.fbar ? &centres_ : nullptr,
+                                       make_dof_map<Dim>(mesh_.num_nodes(), bcs_), bcs_, mesh_.nodes,
+                                       material_, Solver(params_.solver), params_.newton);
+  }
+
+  Mesh<Dim> mesh_;
+  Params params_;
+  Material material_;
+  std::vector<Zone> zones_;
+  std::vector<int> levels_;
+  std::vector<Dirichlet<Dim>> bcs_;
+  PointTable<Dim> points_, centres_;
+  std::unique_ptr<Engine> engine_;
+};
+
+}  // namespace meld

@@ -1,0 +1,96 @@
+#pragma once
+/// @file
+/// VTK XML unstructured-grid output (.vtu, ASCII) of quad / hex cells with point and cell data,
+/// and the ParaView collection index (.pvd) of a time series. Files are written atomically.
+
+#include <meld/core/error.hpp>
+#include <meld/core/types.hpp>
+#include <meld/io/atomic_file.hpp>
+#include <meld/mesh/reference_cell.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace meld::io {
+
+/// A field on the points or on the cells: `values` is `components x count`.
+struct VtuField {
+  std::string name;
+  Eigen::MatrixXd values;
+};
+
+/// Write cells (corner ids, VTK order) over points `X` (`Dim x n`, written as 3D) to `path`.
+template <int Dim>
+void write_vtu(const std::filesystem::path& path, const PointMatrix<Dim>& X,
+               const std::vector<CellNodes<Dim>>& cells, const std::vector<VtuField>& point_data,
+               const std::vector<VtuField>& cell_data) {
+  const auto n = X.cols();
+  const auto nc = static_cast<Eigen::Index>(cells.size());
+  for (const auto& f : point_data)
+    if (f.values.cols() != n)
+      raise("write_vtu: point field '", f.name, "' has ", f.values.cols(), " values for ", n, " points");
+  for (const auto& f : cell_data)
+    if (f.values.cols() != nc)
+      raise("write_vtu: cell field '", f.name, "' has ", f.values.cols(), " values for ", nc, " cells");
+  AtomicFile out(path);
+  auto& os = out.stream();
+  os.precision(10);
+  os << "<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" "
+        "byte_order=\"LittleEndian\">\n"
+     << "<UnstructuredGrid>\n<Piece NumberOfPoints=\"" << n << "\" NumberOfCells=\"" << nc << "\">\n";
+  auto write_field = [&](const VtuField& f) {
+    os << "<DataArray type=\"Float64\" Name=\"" << f.name << "\" NumberOfComponents=\"" << f.values.rows()
+       << "\" format=\"ascii\">\n";
+    for (Eigen::Index j = 0; j < f.values.cols(); ++j) {
+      for (Eigen::Index i = 0; i < f.values.rows(); ++i) os << f.values(i, j) << ' ';
+      os << '\n';
+    }
+    os << "</DataArray>\n";
+  };
+  os << "<PointData>\n";
+  for (const auto& f : point_data) write_field(f);
+  os << "</PointData>\n<CellData>\n";
+  for (const auto& f : cell_data) write_field(f);
+  os << "</CellData>\n<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n";
+  for (Eigen::Index i = 0; i < n; ++i) {
+    for (int k = 0; k < 3; ++k) os << (k < Dim ? X(k, i) : 0.0) << ' ';
+    os << '\n';
+  }
+  os << "</DataArray>\n</Points>\n<Cells>\n<DataArray type=\"Int64\" Name=\"connectivity\" "
+        "format=\"ascii\">\n";
+  for (const auto& c : cells) {
+    for (Index id : c) os << id << ' ';
+    os << '\n';
+  }
+  os << "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
+  for (Eigen::Index e = 0; e < nc; ++e) os << (e + 1) * corners_per_cell<Dim> << '\n';
+  os << "</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n";
+  for (Eigen::Index e = 0; e < nc; ++e) os << (Dim == 3 ? 12 : 9) << '\n';
+  os << "</DataArray>\n</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
+  out.commit();
+}
+
+/// ParaView collection (.pvd): one dataset per time value, file names relative to the index.
+class PvdIndex {
+ public:
+  explicit PvdIndex(std::filesystem::path path) : path_(std::move(path)) {}
+  /// Add a dataset and rewrite the index (so it is complete after every step).
+  void add(double time, const std::filesystem::path& file) {
+    entries_.push_back({time, file.filename().string()});
+    AtomicFile out(path_);
+    auto& os = out.stream();
+    os << "<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"0.1\">\n<Collection>\n";
+    for (const auto& [t, f] : entries_)
+      os << "<DataSet timestep=\"" << t << "\" part=\"0\" file=\"" << f << "\"/>\n";
+    os << "</Collection>\n</VTKFile>\n";
+    out.commit();
+  }
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+  std::vector<std::pair<double, std::string>> entries_;
+};
+
+}  // namespace meld::io
