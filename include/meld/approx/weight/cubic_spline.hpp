@@ -17,15 +17,23 @@ struct CubicSpline {
   CubicSpline() = default;
   explicit CubicSpline(Params) {}
 
+  // The outer branch is evaluated in its factored form 4/3 (1-r)^3: the expanded polynomial
+  // cancels near r = 1 and went (slightly) negative there.
   double value(double r) const noexcept {
     if (r <= 0.5) return 2.0 / 3.0 + r * r * (-4.0 + 4.0 * r);
-    if (r < 1.0) return 4.0 / 3.0 + r * (-4.0 + r * (4.0 - (4.0 / 3.0) * r));
+    if (r < 1.0) {
+      const double s = 1.0 - r;
+      return (4.0 / 3.0) * s * s * s;
+    }
     return 0.0;
   }
-  /// dw/dr.
+  /// dw/dr; the outer branch is -4 (1-r)^2.
   double slope(double r) const noexcept {
     if (r <= 0.5) return r * (-8.0 + 12.0 * r);
-    if (r < 1.0) return -4.0 + r * (8.0 - 4.0 * r);
+    if (r < 1.0) {
+      const double s = 1.0 - r;
+      return -4.0 * s * s;
+    }
     return 0.0;
   }
 };

@@ -14,10 +14,12 @@ struct QuarticSpline {
   QuarticSpline() = default;
   explicit QuarticSpline(Params) {}
 
+  /// Evaluated as (1-r)^3 (1+3r): the expanded polynomial cancels near r = 1 and went (slightly)
+  /// negative there.
   double value(double r) const noexcept {
     if (r >= 1.0) return 0.0;
-    const double r2 = r * r;
-    return 1.0 + r2 * (-6.0 + r * (8.0 - 3.0 * r));
+    const double s = 1.0 - r;
+    return s * s * s * (1.0 + 3.0 * r);
   }
   /// dw/dr = -12 r + 24 r^2 - 12 r^3 = -12 r (1 - r)^2.
   double slope(double r) const noexcept {
