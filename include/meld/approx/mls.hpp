@@ -7,6 +7,7 @@
 /// Math. Comp. 37 (1981) 141-158; T. Belytschko, Y.Y. Lu, L. Gu, "Element-free Galerkin methods",
 /// Int. J. Numer. Meth. Engng 37 (1994) 229-256. docs/theory_mls.md has the derivation.
 
+#include <meld/approx/detail/weight_packet.hpp>
 #include <meld/approx/weight.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
@@ -17,10 +18,53 @@
 #include <Eigen/Core>
 
 #include <cmath>
+#include <limits>
 #include <string_view>
 #include <type_traits>
 
 namespace meld {
+
+namespace detail {
+
+/// Inverse of a small symmetric positive definite matrix through its Cholesky factor
+/// @f$ A = L L^T, A^{-1} = L^{-T} L^{-1} @f$, reading the lower triangle of `A` only.
+/// @return false (and `Ainv` unspecified) if a pivot is not positive: `A` is not positive definite
+/// to working precision.
+template <int M>
+bool spd_inverse(const Eigen::Matrix<double, M, M>& A, Eigen::Matrix<double, M, M>& Ainv) noexcept {
+  // Loops with compile-time bounds; at M <= 4 the compiler unrolls them completely.
+  double L[M][M] = {}, Li[M][M] = {}, inv_diag[M];
+  for (int j = 0; j < M; ++j) {
+    double d = A(j, j);
+    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
+    if (!(d > 0.0)) return false;
+    inv_diag[j] = 1.0 / std::sqrt(d);
+    for (int i = j + 1; i < M; ++i) {
+      double v = A(i, j);
+      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
+      L[i][j] = v * inv_diag[j];
+    }
+  }
+  // L^{-1}, lower triangular, column by column.
+  for (int j = 0; j < M; ++j) {
+    Li[j][j] = inv_diag[j];
+    for (int i = j + 1; i < M; ++i) {
+      double v = 0.0;
+      for (int k = j; k < i; ++k) v -= L[i][k] * Li[k][j];
+      Li[i][j] = v * inv_diag[i];
+    }
+  }
+  // A^{-1}_{ij} = sum_{k >= max(i, j)} Li_{ki} Li_{kj}.
+  for (int j = 0; j < M; ++j)
+    for (int i = j; i < M; ++i) {
+      double v = 0.0;
+      for (int k = i; k < M; ++k) v += Li[k][i] * Li[k][j];
+      Ainv(i, j) = Ainv(j, i) = v;
+    }
+  return true;
+}
+
+}  // namespace detail
 
 /// Moving least squares shape functions with a linear basis (Lancaster & Salkauskas 1981,
 /// Belytschko, Lu & Gu 1994).
@@ -107,79 +151,139 @@ class MLS {
   // by one (Dim+1) x Dim sum G. In scaled derivatives (s d/dx) and with s grad w_b = -c_b xi_b,
   //   s gamma_k = A^{-1} G_k,   G = E + sum_b c_b phi_b p_b xi_b^T,
   //   s grad N_a = w_a Gamma^T p_a - c_a phi_a xi_a,   Gamma = A^{-1} G.
+  // Per-node work runs over packets of L nodes held in Eigen fixed-size arrays (one SIMD register
+  // each), on structure-of-arrays copies in the scratch of `out`, padded to a multiple of L with
+  // nodes of zero weight so that no packet needs a scalar tail.
+  static constexpr int L = Eigen::internal::packet_traits<double>::size;
+  using Packet = Eigen::Array<double, L, 1>;
+  static Eigen::Map<Packet> at(double* p, int a) { return Eigen::Map<Packet>(p + a); }
+
   template <bool Grad>
   ShapeStatus run(const Vec<Dim>& x, Eigen::Ref<const PointMatrix<Dim>> nodes,
                   Eigen::Ref<const Eigen::VectorXd> radii, ShapeValues<Dim>& out) const {
     MELD_ASSERT(radii.size() == nodes.cols(), "MLS::evaluate: one radius per node expected");
     const int n = static_cast<int>(nodes.cols());
-    out.resize(n);
+    const int np = (n + L - 1) / L * L;
+    out.resize(np);  // room for the padding; N() and dN() show the n real nodes
+    out.n = n;
     out.iterations = 0;
     out.lambda.setZero();
     if (n < Dim + 1) return fail<Grad>(out, ShapeStatus::too_few_nodes);
     MELD_ASSERT(radii.minCoeff() > 0.0, "MLS::evaluate: support radii must be positive");
 
-    // Scratch: four n-arrays in scratch_v; xi (n x Dim, one column per direction) and the
-    // gradient before transposition in scratch_m.
-    auto w = out.scratch_v.col(0).head(n).array();
-    auto c = out.scratch_v.col(1).head(n).array();
-    auto phi = out.scratch_v.col(2).head(n).array();
-    auto r = out.scratch_v.col(3).head(n).array();
-    Eigen::Map<Eigen::Array<double, Eigen::Dynamic, Dim>> xi(out.scratch_m.data(), n, Dim);
+    // Scratch, each an np-array: w, c, r in scratch_v; xi_k (k < Dim) in scratch_m.
+    double* const w = out.scratch_v.col(0).data();
+    double* const c = out.scratch_v.col(1).data();
+    double* const r = out.scratch_v.col(2).data();
+    double* const xi = out.scratch_m.data();
 
     const double s = radii.maxCoeff();
     const double inv_s = 1.0 / s;
-    for (int k = 0; k < Dim; ++k) xi.col(k) = (nodes.row(k).transpose().array() - x[k]) * inv_s;
-
-    // r_a = |xi_a| t_a with t_a = s / d_a; c_a = w'(r_a) t_a / |xi_a| = w'(r_a) t_a^2 / r_a.
-    r = xi.col(0).square();
-    for (int k = 1; k < Dim; ++k) r += xi.col(k).square();
-    c = s / radii.array();
-    r = r.sqrt() * c;
+    // Transpose and shift: xi_a = (X_a - x) / s; r holds |xi_a|^2 and c holds d_a for now. A padded
+    // lane gets xi = 0 and r = 2 (zero weight).
     for (int a = 0; a < n; ++a) {
-      w[a] = weight_.value(r[a]);
-      if constexpr (Grad) phi[a] = weight_.slope(r[a]);
+      double rho2 = 0.0;
+      for (int k = 0; k < Dim; ++k) {
+        const double v = (nodes(k, a) - x[k]) * inv_s;
+        xi[k * np + a] = v;
+        rho2 += v * v;
+      }
+      r[a] = rho2;
+      c[a] = radii[a];
     }
-    const Eigen::Index active = (w > 0.0).count();
-    if (active < Dim + 1) return fail<Grad>(out, ShapeStatus::too_few_nodes);
+    for (int a = n; a < np; ++a) {
+      for (int k = 0; k < Dim; ++k) xi[k * np + a] = 0.0;
+      r[a] = 4.0;
+      c[a] = s;
+    }
 
-    Moment A;
-    A(0, 0) = w.sum();
+    // Weights, their slopes, and the lower triangle of A = sum_a w_a p_a p_a^T, p_a = [1, xi_a].
+    Packet acc_w = Packet::Zero(), acc_wx[Dim], acc_wxx[Dim][Dim];
     for (int k = 0; k < Dim; ++k) {
-      A(k + 1, 0) = A(0, k + 1) = (w * xi.col(k)).sum();
-      for (int l = 0; l <= k; ++l) A(k + 1, l + 1) = A(l + 1, k + 1) = (w * xi.col(k) * xi.col(l)).sum();
+      acc_wx[k].setZero();
+      for (int l = 0; l <= k; ++l) acc_wxx[k][l].setZero();
     }
-    const Eigen::LLT<Moment> llt(A);
-    if (llt.info() != Eigen::Success) return fail<Grad>(out, ShapeStatus::singular);
-    const Moment Ainv = llt.solve(Moment::Identity());
+    int active = 0;
+    for (int a = 0; a < np; a += L) {
+      // One division per node: q = s / (|xi_a| d_a) gives r_a = |X_a - x| / d_a = |xi_a|^2 q and
+      // c_a = w'(r_a) q, so that s grad w_a = -c_a xi_a. The floor on |xi_a| keeps q finite at
+      // X_a = x, where r_a = 0 and w'(0) = 0 make c_a = 0.
+      const Packet rho2 = at(r, a);
+      const Packet q = s / (rho2.sqrt().max(1e-100) * at(c, a));
+      const Packet ra = rho2 * q;
+      Packet wa, dwa;
+      detail::WeightPacket<W>::eval(weight_, ra, wa, dwa);
+      at(w, a) = wa;
+      active += static_cast<int>((wa > 0.0).count());
+      if constexpr (Grad) at(c, a) = dwa * q;
+      acc_w += wa;
+      for (int k = 0; k < Dim; ++k) {
+        const Packet wx = wa * at(xi + k * np, a);
+        acc_wx[k] += wx;
+        for (int l = 0; l <= k; ++l) acc_wxx[k][l] += wx * at(xi + l * np, a);
+      }
+    }
+    if (active < Dim + 1) return fail<Grad>(out, ShapeStatus::too_few_nodes);
+    Moment A;
+    A(0, 0) = acc_w.sum();
+    for (int k = 0; k < Dim; ++k) {
+      A(k + 1, 0) = acc_wx[k].sum();
+      for (int l = 0; l <= k; ++l) A(k + 1, l + 1) = acc_wxx[k][l].sum();
+    }
+    Moment Ainv;
+    if (!detail::spd_inverse(A, Ainv)) return fail<Grad>(out, ShapeStatus::singular);
+    // Reciprocal condition number in the 1-norm, A symmetric.
     const double rc =
-        1.0 / (A.cwiseAbs().colwise().sum().maxCoeff() * Ainv.cwiseAbs().colwise().sum().maxCoeff());
+        1.0 /
+        (A.template selfadjointView<Eigen::Lower>().toDenseMatrix().cwiseAbs().colwise().sum().maxCoeff() *
+         Ainv.cwiseAbs().colwise().sum().maxCoeff());
     if (!(rc >= params_.rcond)) return fail<Grad>(out, ShapeStatus::singular);
 
-    // phi_a = gamma^T p_a, gamma = A^{-1} e_1.
+    // phi_a = gamma^T p_a with gamma = A^{-1} e_1; N_a = w_a phi_a. Then u_a = c_a phi_a and
+    // G = E + sum_a u_a p_a xi_a^T (its lower Dim x Dim block is symmetric).
     const Eigen::Matrix<double, Dim + 1, 1> gamma = Ainv.col(0);
-    if constexpr (Grad) c = (r > 0.0).select(phi * c.square() / r, 0.0);
-    phi = gamma[0] + gamma[1] * xi.col(0);
-    for (int k = 1; k < Dim; ++k) phi += gamma[k + 1] * xi.col(k);
-    out.N() = (w * phi).matrix();
-
+    double* const N = out.N().data();
+    Packet acc_ux[Dim], acc_uxx[Dim][Dim];
+    if constexpr (Grad)
+      for (int k = 0; k < Dim; ++k) {
+        acc_ux[k].setZero();
+        for (int l = 0; l <= k; ++l) acc_uxx[k][l].setZero();
+      }
+    for (int a = 0; a < np; a += L) {
+      Packet ph = gamma[0] + gamma[1] * at(xi, a);
+      for (int k = 1; k < Dim; ++k) ph += gamma[k + 1] * at(xi + k * np, a);
+      at(N, a) = at(w, a) * ph;
+      if constexpr (Grad) {
+        const Packet u = at(c, a) * ph;
+        at(c, a) = u;
+        for (int k = 0; k < Dim; ++k) {
+          const Packet ux = u * at(xi + k * np, a);
+          acc_ux[k] += ux;
+          for (int l = 0; l <= k; ++l) acc_uxx[k][l] += ux * at(xi + l * np, a);
+        }
+      }
+    }
     if constexpr (Grad) {
-      c *= phi;  // u_a = c_a phi_a
       Eigen::Matrix<double, Dim + 1, Dim> G;
       for (int k = 0; k < Dim; ++k) {
-        G(0, k) = (c * xi.col(k)).sum();
-        for (int l = 0; l <= k; ++l)
-          G(l + 1, k) = G(k + 1, l) = (c * xi.col(k) * xi.col(l)).sum() + (k == l ? 1.0 : 0.0);
+        G(0, k) = acc_ux[k].sum();
+        for (int l = 0; l <= k; ++l) G(l + 1, k) = G(k + 1, l) = acc_uxx[k][l].sum() + (k == l ? 1.0 : 0.0);
       }
+      // grad N_a = (w_a Gamma^T p_a - u_a xi_a) / s, Gamma = A^{-1} G, written straight into the
+      // Dim x n layout of dN() (its storage has room for the padded lanes).
       const Eigen::Matrix<double, Dim + 1, Dim> Gam = inv_s * (Ainv * G);
-      c *= inv_s;
-      Eigen::Map<Eigen::Array<double, Eigen::Dynamic, Dim>> dn(out.scratch_m.data() + Dim * n, n, Dim);
-      for (int k = 0; k < Dim; ++k) {
-        auto col = dn.col(k);
-        col = Gam(0, k) + Gam(1, k) * xi.col(0);
-        for (int l = 1; l < Dim; ++l) col += Gam(l + 1, k) * xi.col(l);
-        col = w * col - c * xi.col(k);
+      double* const dN = out.dN().data();
+      for (int a = 0; a < np; a += L) {
+        const Packet wa = at(w, a), ua = inv_s * at(c, a);
+        Packet gk[Dim];
+        for (int k = 0; k < Dim; ++k) {
+          gk[k] = Gam(0, k) + Gam(1, k) * at(xi, a);
+          for (int l = 1; l < Dim; ++l) gk[k] += Gam(l + 1, k) * at(xi + l * np, a);
+          gk[k] = wa * gk[k] - ua * at(xi + k * np, a);
+        }
+        for (int l = 0; l < L; ++l)
+          for (int k = 0; k < Dim; ++k) dN[(a + l) * Dim + k] = gk[k][l];
       }
-      out.dN() = dn.matrix().transpose();
     }
     return out.status = ShapeStatus::converged;
   }
