@@ -1,0 +1,760 @@
+#pragma once
+/// @file
+/// Voronoi cells of a node set, clipped to a box: cell volume, natural neighbours and nodal
+/// spacing `h_I` (DESIGN.md section 4). Written in-house on plain arrays; no Voronoi library.
+///
+/// **Algorithm.** Each cell is built on its own. It starts as the node's box, in coordinates
+/// relative to the node `X_I`, and is clipped by the bisector half-space of one neighbour `X_J` at
+/// a time, nearest neighbours first:
+/// @f[ H_J = \{ v : p_J \cdot v \le |p_J|^2 / 2 \}, \qquad p_J = X_J - X_I . @f]
+/// **Security radius.** Let `R` be the largest distance from `X_I` to a vertex of the current cell.
+/// The cell lies in the ball `B(X_I, R)`. A neighbour at distance `|p_J| >= 2R` has its bisector at
+/// distance `|p_J|/2 >= R` from `X_I`, so `p_J . v <= |p_J| R <= |p_J|^2/2` for every vertex `v`:
+/// it cannot cut the cell. Clipping only shrinks the cell, so `R` only decreases and every farther
+/// neighbour is excluded as well. The loop therefore stops at the first neighbour with
+/// `|p_J|^2 > 4 R^2` (squared distances, no roots).
+///
+/// **Neighbour fetching.** The nearest `batch` neighbours come from `KdTree::nearest` (sorted). If
+/// they do not reach the security radius, the rest is fetched either by doubling the batch (when the
+/// ball of radius `2R` is still much larger than the ball the batch covered, which is what happens
+/// next to a coarse region of a graded cloud) or, once the cell is nearly final, by one
+/// `KdTree::radius_query` of radius `2R` whose points are clipped in any order (every point in it
+/// must be tried anyway, and a k-nearest query of that size costs two to three times more).
+///
+/// **Robustness.** A vertex is *outside* a bisector when its signed distance exceeds
+/// `eps = coincidence_tolerance * diag(box) / 4`, *inside* when below `-eps`, and *on* it
+/// otherwise; each vertex is classified once per plane and the topology is rebuilt from those
+/// labels alone. A plane cuts only when some vertex is outside; vertices on it are kept (never
+/// duplicated), so a bisector that merely touches the cell at a vertex or an edge, as on a lattice,
+/// leaves the cell unchanged and makes no face. Faces that keep no inside vertex are dropped. Every
+/// face therefore has a vertex more than `eps` from the plane of some neighbouring face: no slivers,
+/// no zero-area faces, and the natural-neighbour relation is symmetric. Should the labels ever be
+/// inconsistent (a face cut twice), the cell is rebuilt with a larger `eps`.
+
+#include <meld/core/error.hpp>
+#include <meld/core/types.hpp>
+#include <meld/geometry/box.hpp>
+#include <meld/geometry/kdtree.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <exception>
+#include <limits>
+#include <numeric>
+#include <span>
+#include <type_traits>
+#include <utility>
+#include <vector>
+
+#if defined(MELD_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
+namespace meld {
+
+/// Options of the Voronoi construction.
+struct VoronoiOptions {
+  /// Keep the vertices of every cell in VoronoiDiagram::vertices (costs memory).
+  bool keep_vertices = false;
+  /// Collect natural neighbours (the CSR arrays of VoronoiDiagram).
+  bool neighbours = true;
+  /// Size of the first k-nearest batch fetched from the kd-tree (the node itself excluded).
+  int batch = 32;
+  /// Two nodes closer than this times the box diagonal are coincident (a meld::Error); a quarter
+  /// of it is the thickness of the "on the plane" band used to classify cell vertices.
+  double coincidence_tolerance = 1e-10;
+};
+
+/// One Voronoi cell.
+/// @tparam Dim 2 or 3
+template <int Dim>
+struct VoronoiCell {
+  std::vector<Vec<Dim>> vertices;  ///< cell vertices, global coordinates, no particular order
+  std::vector<Index> neighbours;   ///< natural neighbours, ascending
+  double volume = 0.0;             ///< cell volume (area in 2D)
+  double h = 0.0;                  ///< largest distance from the node to a cell vertex
+};
+
+/// Voronoi cells of every node of a kd-tree, clipped to a box.
+/// @tparam Dim 2 or 3
+template <int Dim>
+struct VoronoiDiagram {
+  Eigen::VectorXd h;       ///< `h_I`, largest distance from `X_I` to a vertex of its cell (n)
+  Eigen::VectorXd volume;  ///< cell volumes (areas in 2D) (n)
+  /// Natural neighbours in CSR form: those of node I are `neighbour_ids[neighbour_offsets[I] ..
+  /// neighbour_offsets[I+1])`, ascending. Empty unless VoronoiOptions::neighbours.
+  std::vector<Index> neighbour_offsets, neighbour_ids;
+  /// Vertices of each cell (global coordinates); empty unless VoronoiOptions::keep_vertices.
+  std::vector<std::vector<Vec<Dim>>> vertices;
+  /// Pairs (I, J) where only one of the two cells had a face on their common bisector before the
+  /// relation was made symmetric (by union). Zero for one common box in all but near-degenerate
+  /// input; with per-node boxes a box may cut a shared face away from one side only.
+  Index one_sided_pairs = 0;
+
+  Index size() const { return h.size(); }
+  /// Natural neighbours of node `I`, ascending.
+  std::span<const Index> neighbours(Index I) const {
+    MELD_ASSERT(!neighbour_offsets.empty(), "VoronoiDiagram::neighbours: neighbours were not collected");
+    MELD_ASSERT(I >= 0 && I + 1 < static_cast<Index>(neighbour_offsets.size()),
+                "VoronoiDiagram::neighbours: node index out of range");
+    const auto b = static_cast<std::size_t>(neighbour_offsets[static_cast<std::size_t>(I)]);
+    const auto e = static_cast<std::size_t>(neighbour_offsets[static_cast<std::size_t>(I) + 1]);
+    return {neighbour_ids.data() + b, e - b};
+  }
+};
+
+namespace detail {
+
+/// Vertex labels with respect to one clipping plane.
+enum : std::int8_t { kVoroIn = 0, kVoroOn = 1, kVoroOut = 2 };
+
+/// Thrown by a clip whose vertex labels are inconsistent (cannot happen for a convex cell in
+/// exact arithmetic); the cell is then rebuilt with a wider tolerance band.
+struct VoronoiTopologyFailure {};
+
+/// Ids of the box faces as cell-face labels: `-1 - (2 * axis + side)`, side 0 = lo, 1 = hi.
+constexpr Index box_face_label(int axis, int side) { return -1 - (2 * axis + side); }
+
+/// A convex polygon (cell in 2D), vertices counter-clockwise in coordinates relative to the node.
+/// Edge `i` runs from vertex `i` to vertex `i+1` and carries the label of the plane it lies on
+/// (a node id, or a negative box-face label).
+class ConvexPolygon {
+ public:
+  /// The box `[lo, hi]` (relative coordinates).
+  void reset(const Vec<2>& lo, const Vec<2>& hi) {
+    reserve(8);
+    n_ = 4;
+    x_[0] = lo[0], y_[0] = lo[1], lab_[0] = box_face_label(1, 0);
+    x_[1] = hi[0], y_[1] = lo[1], lab_[1] = box_face_label(0, 1);
+    x_[2] = hi[0], y_[2] = hi[1], lab_[2] = box_face_label(1, 1);
+    x_[3] = lo[0], y_[3] = hi[1], lab_[3] = box_face_label(0, 0);
+  }
+
+  /// Clip by `{v : p.v <= d2/2}`, `d2 = |p|^2`, labelling the new edge `J`; `eps` is the on-band
+  /// half-width (a length). Returns true when the polygon changed.
+  bool clip(const Vec<2>& p, double d2, Index J, double eps) {
+    const double hd = 0.5 * d2, tp = eps * std::sqrt(d2), px = p[0], py = p[1];
+    const int n = n_;
+    reserve(n + 2);  // a cut removes at least one vertex and adds at most two
+    double* __restrict s = s_.data();
+    const double* __restrict x = x_.data();
+    const double* __restrict y = y_.data();
+    int any = 0;
+    for (int i = 0; i < n; ++i) {
+      s[i] = px * x[i] + py * y[i] - hd;
+      any |= (s[i] > tp);
+    }
+    if (!any) return false;
+    std::int8_t* c = cls_.data();
+    int n_in = 0, runs = 0;
+    for (int i = 0; i < n; ++i) {
+      c[i] = s[i] > tp ? kVoroOut : (s[i] >= -tp ? kVoroOn : kVoroIn);
+      n_in += c[i] == kVoroIn;
+    }
+    for (int i = 0; i < n; ++i) runs += (c[i] != kVoroOut && c[i + 1 == n ? 0 : i + 1] == kVoroOut);
+    if (runs != 1 || n_in == 0) throw VoronoiTopologyFailure{};
+    int m = 0;
+    auto emit = [&](double vx, double vy, Index lab) {
+      nx_[m] = vx, ny_[m] = vy, nlab_[m] = lab;
+      ++m;
+    };
+    auto cross = [&](int a, int b) {  // the point with s = 0 on edge (a in, b out)
+      const double t = s[a] / (s[a] - s[b]);
+      return Vec<2>(x[a] + t * (x[b] - x[a]), y[a] + t * (y[b] - y[a]));
+    };
+    for (int a = 0; a < n; ++a) {
+      const int b = a + 1 == n ? 0 : a + 1;
+      const auto la = c[a], lb = c[b];
+      if (la != kVoroOut) {
+        emit(x[a], y[a], (la == kVoroOn && lb == kVoroOut) ? J : lab_[a]);
+        if (la == kVoroIn && lb == kVoroOut) {
+          const Vec<2> q = cross(a, b);
+          emit(q[0], q[1], J);
+        }
+      } else if (lb == kVoroIn) {
+        const Vec<2> q = cross(b, a);
+        emit(q[0], q[1], lab_[a]);
+      }
+    }
+    n_ = m;
+    std::swap(x_, nx_), std::swap(y_, ny_), std::swap(lab_, nlab_);
+    return true;
+  }
+
+  double max_r2() const {
+    double r2 = 0.0;
+    for (int i = 0; i < n_; ++i) r2 = std::max(r2, x_[i] * x_[i] + y_[i] * y_[i]);
+    return r2;
+  }
+  /// Nothing to do in 2D: every edge has positive length by construction.
+  void finish(double) {}
+  double volume() const {
+    double a = 0.0;
+    for (int i = 0, j = n_ - 1; i < n_; j = i++) a += x_[j] * y_[i] - x_[i] * y_[j];
+    return 0.5 * a;
+  }
+  /// Appends the node labels of the edges (unsorted).
+  void neighbours(std::vector<Index>& out) const {
+    for (int i = 0; i < n_; ++i)
+      if (lab_[i] >= 0) out.push_back(lab_[i]);
+  }
+  void vertices(std::vector<Vec<2>>& out, const Vec<2>& origin) const {
+    for (int i = 0; i < n_; ++i) out.push_back(origin + Vec<2>(x_[i], y_[i]));
+  }
+  int n_vertices() const { return n_; }
+
+ private:
+  void reserve(int n) {
+    if (static_cast<int>(x_.size()) >= n) return;
+    const auto cap = static_cast<std::size_t>(std::max(2 * n, 16));
+    for (auto* v : {&x_, &y_, &nx_, &ny_, &s_}) v->resize(cap);
+    lab_.resize(cap), nlab_.resize(cap), cls_.resize(cap);
+  }
+  int n_ = 0;
+  std::vector<double> x_, y_, nx_, ny_, s_;
+  std::vector<Index> lab_, nlab_;
+  std::vector<std::int8_t> cls_;
+};
+
+/// A convex polyhedron (cell in 3D) in coordinates relative to the node, stored by its dual:
+/// every vertex is a triangle of three face planes (counter-clockwise seen from outside), and a
+/// table over plane pairs gives the triangle holding each directed pair, so a neighbour across an
+/// edge is one look-up. A vertex where k > 3 faces meet is k - 2 triangles at bitwise the same
+/// position. Vertices are structure-of-arrays slots (one vectorised pass tests a plane); a freed
+/// slot is parked at the origin, strictly inside every bisector, and reused.
+///
+/// A clip removes the triangles strictly outside (the conflict zone), checks that its border is a
+/// single cycle of plane pairs, and fans that cycle to the new plane, so the work is proportional
+/// to the part cut away. After warm-up a cell allocates nothing.
+class ConvexPolyhedron {
+ public:
+  /// The box `[lo, hi]` (relative coordinates).
+  void reset(const Vec<3>& lo, const Vec<3>& hi) {
+    nt_ = 0, np_ = 0, R2_ = 0.0;
+    tfree_.clear(), pfree_.clear();
+    reserve_planes(32);
+    reserve_triangles(64);
+    for (int axis = 0; axis < 3; ++axis)
+      for (int side = 0; side < 2; ++side) {
+        new_plane(box_face_label(axis, side), side ? hi[axis] : -lo[axis]);  // plane 2 * axis + side
+      }
+    // Corner (i,j,k) is planes (i, 2+j, 4+k); the order is counter-clockwise seen from outside
+    // when an even number of the corner's coordinates are `lo`.
+    for (int v = 0; v < 8; ++v) {
+      const int i = v & 1, j = (v >> 1) & 1, k = (v >> 2) & 1;
+      const bool even = ((i + j + k) & 1) == 1;  // the lo coordinates are 3 - (i + j + k)
+      const int a = i, b = even ? 2 + j : 4 + k, c = even ? 4 + k : 2 + j;
+      new_triangle(a, b, c, i ? hi[0] : lo[0], j ? hi[1] : lo[1], k ? hi[2] : lo[2]);
+    }
+  }
+
+  /// Clip by `{v : p.v <= d2/2}`, `d2 = |p|^2`, labelling the new face `J`; `eps` is the on-band
+  /// half-width (a length). Returns true when the polyhedron changed.
+  bool clip(const Vec<3>& p, double d2, Index J, double eps) {
+    const double hd = 0.5 * d2, tp = eps * std::sqrt(d2);
+    const int nt = nt_;
+    // s_t = p.v_t - |p|^2/2 is the vertex's signed distance to the plane times |p|. One
+    // vectorised pass; free slots sit at the origin, strictly inside.
+    using Col = Eigen::Map<Eigen::ArrayXd>;
+    using CCol = Eigen::Map<const Eigen::ArrayXd>;
+    Col s(s_.data(), nt);
+    s = p[0] * CCol(x_.data(), nt) + p[1] * CCol(y_.data(), nt) + p[2] * CCol(z_.data(), nt) - hd;
+    if (!(s.maxCoeff() > tp)) return false;
+
+    // Conflict zone: vertices strictly outside. Its border is the cycle of directed plane pairs
+    // (a -> b) of conflict triangles whose neighbour across (a, b) stays.
+    conflict_.clear(), border_.clear();
+    bool farthest_left = false;
+    for (int t = 0; t < nt; ++t)
+      if (s_[t] > tp) {
+        conflict_.push_back(t);
+        farthest_left |= r2_[t] >= R2_;
+      }
+    for (const int t : conflict_) {
+      const int v[3] = {ta_[t], tb_[t], tc_[t]};
+      for (int e = 0; e < 3; ++e) {
+        const int a = v[e], b = v[e == 2 ? 0 : e + 1];
+        const int u = adj(b, a);
+        if (s_[u] <= tp) border_.push_back({a, b, t, u});
+      }
+    }
+    const int nb = static_cast<int>(border_.size());
+    if (nb < 3) throw VoronoiTopologyFailure{};
+    // The border must be one simple cycle: each plane starts at most one border edge.
+    bool ok = true;
+    for (int e = 0; e < nb; ++e) {
+      int& slot = bnext_[static_cast<std::size_t>(border_[e].a)];
+      if (slot != -1) ok = false;
+      slot = e;
+    }
+    if (ok) {
+      int e = 0, count = 0;
+      do {
+        e = bnext_[static_cast<std::size_t>(border_[e].b)];
+        ++count;
+      } while (e > 0 && count <= nb);
+      ok = (e == 0 && count == nb);
+    }
+    for (const Border& b : border_) bnext_[static_cast<std::size_t>(b.a)] = -1;
+    if (!ok) throw VoronoiTopologyFailure{};
+
+    // New vertices on the border edges: where the edge crosses the plane, or the kept vertex
+    // itself when it lies on the plane (so coincident vertices are bitwise equal).
+    for (Border& b : border_) {
+      const int u = b.u, t = b.t;
+      if (s_[u] >= -tp) {
+        b.x = x_[u], b.y = y_[u], b.z = z_[u];
+      } else {
+        const double l = s_[u] / (s_[u] - s_[t]);
+        b.x = x_[u] + l * (x_[t] - x_[u]), b.y = y_[u] + l * (y_[t] - y_[u]),
+        b.z = z_[u] + l * (z_[t] - z_[u]);
+      }
+    }
+    for (const int t : conflict_) kill_triangle(t);
+    const double d = std::sqrt(d2);
+    const int P = new_plane(J, 0.5 * d);
+    reserve_triangles(nt_ + nb);
+    for (const Border& b : border_) new_triangle(b.a, b.b, P, b.x, b.y, b.z);
+    if (farthest_left) {
+      double r2 = 0.0;
+      for (int t = 0; t < nt_; ++t) r2 = std::max(r2, r2_[t]);
+      R2_ = r2;
+    }
+    return true;
+  }
+
+  /// Largest squared distance from the node (the origin) to a vertex.
+  double max_r2() const { return R2_; }
+
+  /// Walks every face once: areas, the volume, and which faces count. A face counts when it is
+  /// wider than the on-band, `area > eps * longest edge`: a property of the face alone, so the two
+  /// cells sharing it agree. Faces that degenerated to a point or a segment (planes through one
+  /// vertex, coincident triangles) have zero area and drop out.
+  void finish(double eps) {
+    p2t_.assign(static_cast<std::size_t>(np_), -1);
+    for (int t = 0; t < nt_; ++t)
+      if (live_[t]) p2t_[ta_[t]] = p2t_[tb_[t]] = p2t_[tc_[t]] = t;
+    volume_ = 0.0;
+    faces_.clear();
+    for (int q = 0; q < np_; ++q) {
+      const int t0 = p2t_[static_cast<std::size_t>(q)];
+      if (t0 < 0) continue;
+      // Around face q: from triangle (q, a, b) the next one holds the directed pair (q, b).
+      double ax = 0.0, ay = 0.0, az = 0.0, l2 = 0.0;  // twice the vector area, longest edge^2
+      int t = t0, steps = 0;
+      do {
+        const int b = ta_[t] == q ? tc_[t] : (tb_[t] == q ? ta_[t] : tb_[t]);
+        const int n = adj(q, b);
+        ax += y_[t] * z_[n] - z_[t] * y_[n];
+        ay += z_[t] * x_[n] - x_[t] * z_[n];
+        az += x_[t] * y_[n] - y_[t] * x_[n];
+        const double ex = x_[n] - x_[t], ey = y_[n] - y_[t], ez = z_[n] - z_[t];
+        l2 = std::max(l2, ex * ex + ey * ey + ez * ez);
+        t = n;
+      } while (t != t0 && ++steps <= pcount_[q]);
+      const double area = 0.5 * std::sqrt(ax * ax + ay * ay + az * az);
+      volume_ += c_[q] * area / 3.0;
+      if (area > eps * std::sqrt(l2)) faces_.push_back(label_[q]);
+    }
+  }
+
+  /// Volume (after finish()).
+  double volume() const { return volume_; }
+  /// Appends the node labels of the faces of positive area (after finish()), unsorted.
+  void neighbours(std::vector<Index>& out) const {
+    for (const Index l : faces_)
+      if (l >= 0) out.push_back(l);
+  }
+  /// Appends the distinct vertices (a vertex where more than three faces meet is stored once per
+  /// extra face, at bitwise the same position).
+  void vertices(std::vector<Vec<3>>& out, const Vec<3>& origin) const {
+    const auto b = out.size();
+    for (int t = 0; t < nt_; ++t)
+      if (live_[t]) out.push_back(Vec<3>(x_[t], y_[t], z_[t]));
+    auto less = [](const Vec<3>& u, const Vec<3>& v) {
+      return std::lexicographical_compare(u.data(), u.data() + 3, v.data(), v.data() + 3);
+    };
+    std::sort(out.begin() + static_cast<std::ptrdiff_t>(b), out.end(), less);
+    out.erase(std::unique(out.begin() + static_cast<std::ptrdiff_t>(b), out.end()), out.end());
+    for (auto it = out.begin() + static_cast<std::ptrdiff_t>(b); it != out.end(); ++it) *it += origin;
+  }
+  /// Faces of positive area (after finish()).
+  int n_faces() const { return static_cast<int>(faces_.size()); }
+
+ private:
+  struct Border {
+    int a, b;  // directed plane pair of the conflict triangle t
+    int t, u;  // conflict triangle, kept neighbour
+    double x = 0, y = 0, z = 0;
+  };
+
+  int& adj(int i, int j) { return adj_[static_cast<std::size_t>(i) * stride_ + static_cast<std::size_t>(j)]; }
+  int adj(int i, int j) const {
+    return adj_[static_cast<std::size_t>(i) * stride_ + static_cast<std::size_t>(j)];
+  }
+
+  int new_plane(Index label, double c) {
+    int q;
+    if (!pfree_.empty()) {
+      q = pfree_.back();
+      pfree_.pop_back();
+    } else {
+      reserve_planes(np_ + 1);
+      q = np_++;
+    }
+    label_[q] = label, c_[q] = c, pcount_[q] = 0;
+    return q;
+  }
+  void new_triangle(int a, int b, int c, double x, double y, double z) {
+    int t;
+    if (!tfree_.empty()) {
+      t = tfree_.back();
+      tfree_.pop_back();
+    } else {
+      t = nt_++;
+    }
+    ta_[t] = a, tb_[t] = b, tc_[t] = c;
+    adj(a, b) = adj(b, c) = adj(c, a) = t;
+    ++pcount_[a], ++pcount_[b], ++pcount_[c];
+    x_[t] = x, y_[t] = y, z_[t] = z;
+    r2_[t] = x * x + y * y + z * z;
+    R2_ = std::max(R2_, r2_[t]);
+    live_[t] = 1;
+  }
+  void kill_triangle(int t) {
+    for (const int q : {ta_[t], tb_[t], tc_[t]})
+      if (--pcount_[q] == 0) pfree_.push_back(q);
+    x_[t] = y_[t] = z_[t] = r2_[t] = 0.0;
+    live_[t] = 0;
+    tfree_.push_back(t);
+  }
+  void reserve_triangles(int n) {
+    if (static_cast<int>(x_.size()) >= n) return;
+    const auto cap = static_cast<std::size_t>(std::max(2 * n, 64));
+    for (auto* v : {&x_, &y_, &z_, &s_, &r2_}) v->resize(cap, 0.0);
+    ta_.resize(cap), tb_.resize(cap), tc_.resize(cap), live_.resize(cap, 0);
+  }
+  void reserve_planes(int n) {
+    if (static_cast<int>(label_.size()) >= n) return;
+    const auto cap = static_cast<std::size_t>(std::max(2 * n, 32));
+    label_.resize(cap), c_.resize(cap), pcount_.resize(cap, 0), bnext_.resize(cap, -1);
+    std::vector<int> adj(cap * cap, 0);
+    for (std::size_t i = 0; i < stride_; ++i)
+      std::copy_n(adj_.data() + i * stride_, stride_, adj.data() + i * cap);
+    adj_.swap(adj);
+    stride_ = cap;
+  }
+
+  // triangles = vertices of the cell (structure of arrays)
+  int nt_ = 0;
+  std::vector<double> x_, y_, z_, s_, r2_;
+  std::vector<int> ta_, tb_, tc_;
+  std::vector<std::int8_t> live_;
+  std::vector<int> tfree_;
+  double R2_ = 0.0;
+  // planes = faces of the cell
+  int np_ = 0;
+  std::vector<Index> label_;
+  std::vector<double> c_;  // distance from the node to the plane
+  std::vector<int> pcount_, pfree_, bnext_;
+  std::size_t stride_ = 0;
+  std::vector<int> adj_;  // adj_[i * stride_ + j]: the triangle holding the directed pair (i, j)
+  // scratch
+  std::vector<int> conflict_, p2t_;
+  std::vector<Border> border_;
+  std::vector<Index> faces_;
+  double volume_ = 0.0;
+};
+
+template <int Dim>
+using ConvexCell = std::conditional_t<Dim == 2, ConvexPolygon, ConvexPolyhedron>;
+
+/// Per-thread workspace: builds one cell at a time, reusing all storage.
+template <int Dim>
+class VoronoiWorker {
+ public:
+  VoronoiWorker(const KdTree<Dim>& tree, const VoronoiOptions& opt) : tree_(tree), opt_(opt) {}
+
+  /// Builds the cell of node `I` in `box` (the caller checked that the node lies in it).
+  /// Throws meld::Error for a coincident pair of nodes.
+  void build(Index I, const Box<Dim>& box) {
+    const Vec<Dim> x = tree_.point(I);
+    const double tc = opt_.coincidence_tolerance * box.diagonal();
+    double eps = 0.25 * tc;
+    for (int attempt = 0; attempt < 4; ++attempt, eps *= 16.0) {
+      try {
+        run(I, x, box, tc, eps);
+        cell_.finish(eps);
+        return;
+      } catch (const VoronoiTopologyFailure&) {
+      }
+    }
+    raise("voronoi: the cell of node ", I, " could not be built consistently; the nodes around it are",
+          " degenerate at the scale of coincidence_tolerance = ", opt_.coincidence_tolerance);
+  }
+
+  const ConvexCell<Dim>& cell() const { return cell_; }
+  double h() const { return std::sqrt(cell_.max_r2()); }
+
+ private:
+  void run(Index I, const Vec<Dim>& x, const Box<Dim>& box, double tc, double eps) {
+    const auto& P = tree_.points();
+    cell_.reset(box.lo - x, box.hi - x);
+    double R2 = cell_.max_r2();
+    auto clip = [&](const Neighbour& nb) {
+      if (cell_.clip(P.col(nb.index) - x, nb.dist2, nb.index, eps)) R2 = cell_.max_r2();
+    };
+    // 1. The nearest `batch`, sorted by the kd-tree.
+    const int k = std::max(opt_.batch, 1) + 1;
+    tree_.nearest(x, k, hits_);
+    for (const Neighbour& nb : hits_)
+      if (nb.index != I && nb.dist2 < tc * tc)
+        raise("voronoi: nodes ", std::min(I, nb.index), " and ", std::max(I, nb.index),
+              " coincide (distance ", std::sqrt(nb.dist2), " < ", tc, ")");
+    double last = 0.0;  // squared distance of the last neighbour clipped
+    ties_.clear();      // the neighbours clipped at distance `last`
+    for (const Neighbour& nb : hits_) {
+      if (nb.index == I) continue;
+      if (nb.dist2 > 4.0 * R2) return;  // security radius reached
+      if (nb.dist2 != last) last = nb.dist2, ties_.clear();
+      ties_.push_back(nb.index);
+      clip(nb);
+    }
+    if (static_cast<int>(hits_.size()) < k) return;  // every node was tried
+    // 2. Rounds of radius queries, each point sorted by (distance, id) before clipping: the
+    // sequence of clips is then the global nearest-first order whatever the radii.
+    double covered2 = last, r2 = std::min(4.0 * R2, kRadiusGrowth2 * last);
+    for (;;) {
+      tree_.radius_query(x, std::sqrt(r2), hits_);
+      fresh_.clear();
+      for (const Neighbour& nb : hits_)
+        if (nb.dist2 > covered2 || (nb.dist2 == covered2 && nb.index != I &&
+                                    std::find(ties_.begin(), ties_.end(), nb.index) == ties_.end()))
+          fresh_.push_back(nb);
+      std::sort(fresh_.begin(), fresh_.end(), [](const Neighbour& a, const Neighbour& b) {
+        return a.dist2 < b.dist2 || (a.dist2 == b.dist2 && a.index < b.index);
+      });
+      for (const Neighbour& nb : fresh_) {
+        if (nb.dist2 > 4.0 * R2) return;
+        clip(nb);
+      }
+      // Everything closer than r is done; stop once the security ball lies inside it.
+      if (4.0 * R2 < r2) return;
+      ties_.clear();
+      covered2 = r2;
+      r2 = std::min(4.0 * R2 * (1.0 + 1e-12), kRadiusGrowth2 * r2);
+      if (!(r2 > covered2)) r2 = covered2 * (1.0 + 1e-12) + tc * tc;
+    }
+  }
+
+  // Each radius round covers at most this factor (squared) beyond the previous one.
+  static constexpr double kRadiusGrowth2 = Dim == 2 ? 4.0 : 2.5;
+
+  const KdTree<Dim>& tree_;
+  VoronoiOptions opt_;
+  ConvexCell<Dim> cell_;
+  std::vector<Neighbour> hits_, fresh_;
+  std::vector<Index> ties_;
+};
+
+inline void check_voronoi_options(const VoronoiOptions& opt) {
+  if (opt.batch < 1) raise("voronoi: batch is ", opt.batch, ", expected >= 1");
+  if (!(opt.coincidence_tolerance > 0.0) || !(opt.coincidence_tolerance < 1e-2))
+    raise("voronoi: coincidence_tolerance is ", opt.coincidence_tolerance, ", expected in (0, 1e-2)");
+}
+
+template <int Dim>
+void check_voronoi_box(const KdTree<Dim>& tree, Index I, const Box<Dim>& box) {
+  if (!box.valid()) raise("voronoi: the box of node ", I, " is empty or not finite (lo must be < hi)");
+  const double tol = 1e-12 * box.diagonal();
+  if (!box.contains(tree.point(I), tol))
+    raise("voronoi: node ", I, " at (", tree.point(I).transpose(), ") lies outside its box [(",
+          box.lo.transpose(), "), (", box.hi.transpose(), ")]");
+}
+
+/// Spatially coherent processing order (Morton order of a grid over the points): neighbouring
+/// cells then hit the same kd-tree leaves and points in cache. Results do not depend on it.
+template <int Dim>
+std::vector<Index> voronoi_order(const PointMatrix<Dim>& P) {
+  const Index n = P.cols();
+  std::vector<Index> order(static_cast<std::size_t>(n));
+  std::iota(order.begin(), order.end(), Index{0});
+  if (n < 4096) return order;
+  const Vec<Dim> lo = P.rowwise().minCoeff(), hi = P.rowwise().maxCoeff();
+  constexpr int bits = Dim == 2 ? 16 : 10;
+  const Vec<Dim> scale = (double(1 << bits) - 1.0) * (hi - lo).cwiseMax(1e-300).cwiseInverse();
+  std::vector<std::pair<std::uint64_t, Index>> keys(static_cast<std::size_t>(n));
+  for (Index i = 0; i < n; ++i) {
+    std::uint64_t c[Dim], key = 0;
+    for (int d = 0; d < Dim; ++d) c[d] = static_cast<std::uint64_t>((P(d, i) - lo[d]) * scale[d]);
+    for (int b = bits - 1; b >= 0; --b)
+      for (int d = 0; d < Dim; ++d) key = (key << 1) | ((c[d] >> b) & 1u);
+    keys[static_cast<std::size_t>(i)] = {key, i};
+  }
+  std::sort(keys.begin(), keys.end());
+  for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = keys[static_cast<std::size_t>(i)].second;
+  return order;
+}
+
+/// The whole diagram; `box_of(I)` gives node I's box.
+template <int Dim, class BoxOf>
+VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const VoronoiOptions& opt) {
+  check_voronoi_options(opt);
+  const Index n = tree.size();
+  for (Index I = 0; I < n; ++I) check_voronoi_box(tree, I, box_of(I));
+  VoronoiDiagram<Dim> out;
+  out.h.resize(n);
+  out.volume.resize(n);
+  if (opt.keep_vertices) out.vertices.resize(static_cast<std::size_t>(n));
+  const std::vector<Index> order = n > 0 ? voronoi_order(tree.points()) : std::vector<Index>{};
+
+  int n_threads = 1;
+#if defined(MELD_HAVE_OPENMP)
+  n_threads = std::max(1, omp_get_max_threads());
+#endif
+  // Neighbour lists land in per-thread buffers; node I's list is at (owner, start, count).
+  std::vector<std::vector<Index>> buffers(static_cast<std::size_t>(n_threads));
+  std::vector<int> owner(opt.neighbours ? static_cast<std::size_t>(n) : 0);
+  std::vector<Index> start(owner.size()), count(owner.size());
+  std::vector<std::exception_ptr> errors(static_cast<std::size_t>(n_threads));
+  std::vector<Index> error_node(static_cast<std::size_t>(n_threads), n);
+
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel num_threads(n_threads)
+#endif
+  {
+    int t = 0;
+#if defined(MELD_HAVE_OPENMP)
+    t = omp_get_thread_num();
+#endif
+    VoronoiWorker<Dim> worker(tree, opt);
+    auto& buf = buffers[static_cast<std::size_t>(t)];
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 64)
+#endif
+    for (Index q = 0; q < n; ++q) {
+      const Index I = order[static_cast<std::size_t>(q)];
+      try {
+        worker.build(I, box_of(I));
+        const auto& cell = worker.cell();
+        out.h[I] = worker.h();
+        out.volume[I] = cell.volume();
+        if (opt.neighbours) {
+          const auto b = buf.size();
+          cell.neighbours(buf);
+          std::sort(buf.begin() + static_cast<std::ptrdiff_t>(b), buf.end());
+          owner[static_cast<std::size_t>(I)] = t;
+          start[static_cast<std::size_t>(I)] = static_cast<Index>(b);
+          count[static_cast<std::size_t>(I)] = static_cast<Index>(buf.size() - b);
+        }
+        if (opt.keep_vertices) cell.vertices(out.vertices[static_cast<std::size_t>(I)], tree.point(I));
+      } catch (...) {  // keep the lowest failing node of this thread
+        if (I < error_node[static_cast<std::size_t>(t)]) {
+          errors[static_cast<std::size_t>(t)] = std::current_exception();
+          error_node[static_cast<std::size_t>(t)] = I;
+        }
+      }
+    }
+  }
+  // Report the error of the lowest node, whatever the thread count.
+  std::size_t first = 0;
+  for (std::size_t t = 1; t < errors.size(); ++t)
+    if (error_node[t] < error_node[first]) first = t;
+  if (errors[first]) std::rethrow_exception(errors[first]);
+
+  if (opt.neighbours) {
+    out.neighbour_offsets.assign(static_cast<std::size_t>(n) + 1, 0);
+    for (Index I = 0; I < n; ++I)
+      out.neighbour_offsets[static_cast<std::size_t>(I) + 1] =
+          out.neighbour_offsets[static_cast<std::size_t>(I)] + count[static_cast<std::size_t>(I)];
+    out.neighbour_ids.resize(static_cast<std::size_t>(out.neighbour_offsets.back()));
+    for (Index I = 0; I < n; ++I) {
+      const auto& buf = buffers[static_cast<std::size_t>(owner[static_cast<std::size_t>(I)])];
+      std::copy_n(buf.begin() + start[static_cast<std::size_t>(I)], count[static_cast<std::size_t>(I)],
+                  out.neighbour_ids.begin() + out.neighbour_offsets[static_cast<std::size_t>(I)]);
+    }
+    // Make the relation symmetric (union); count the pairs only one side saw.
+    std::vector<std::pair<Index, Index>> missing;
+    for (Index I = 0; I < n; ++I)
+      for (const Index J : out.neighbours(I)) {
+        const auto nj = out.neighbours(J);
+        if (!std::binary_search(nj.begin(), nj.end(), I)) missing.push_back({J, I});
+      }
+    out.one_sided_pairs = static_cast<Index>(missing.size());
+    if (!missing.empty()) {
+      std::vector<std::vector<Index>> lists(static_cast<std::size_t>(n));
+      for (Index I = 0; I < n; ++I) {
+        const auto ni = out.neighbours(I);
+        lists[static_cast<std::size_t>(I)].assign(ni.begin(), ni.end());
+      }
+      for (const auto& [I, J] : missing) lists[static_cast<std::size_t>(I)].push_back(J);
+      out.neighbour_ids.clear();
+      for (Index I = 0; I < n; ++I) {
+        auto& l = lists[static_cast<std::size_t>(I)];
+        std::sort(l.begin(), l.end());
+        out.neighbour_ids.insert(out.neighbour_ids.end(), l.begin(), l.end());
+        out.neighbour_offsets[static_cast<std::size_t>(I) + 1] = static_cast<Index>(out.neighbour_ids.size());
+      }
+    }
+  }
+  return out;
+}
+
+}  // namespace detail
+
+/// Voronoi diagram of the nodes of `tree`, every cell clipped to `box`: per node the volume, the
+/// spacing `h_I = max_v |v - X_I|` over the cell's vertices, the natural neighbours (nodes whose
+/// bisector carries a face of positive measure: an edge in 2D) and optionally the vertices.
+/// The volumes sum to `box.volume()`. On a regular grid of spacing `a`, an interior
+/// @f$ h_I = a \sqrt{\mathrm{Dim}} / 2 @f$. Runs in parallel over the nodes under OpenMP; the
+/// result does not depend on the thread count.
+/// @tparam Dim 2 or 3
+/// @param tree kd-tree over the `Dim x n` node positions
+/// @param box bounding box; every node must lie in it
+/// @throws meld::Error if a node lies outside the box or two nodes coincide (naming them)
+template <int Dim>
+VoronoiDiagram<Dim> voronoi(const KdTree<Dim>& tree, const Box<Dim>& box, const VoronoiOptions& opt = {}) {
+  return detail::voronoi_impl<Dim>(
+      tree, [&box](Index) -> const Box<Dim>& { return box; }, opt);
+}
+
+/// As above, but node I's cell starts from (and is clipped to) its own box `per_node_boxes[I]`,
+/// e.g. the box of the elements around it. Neighbours are made symmetric by union (see
+/// VoronoiDiagram::one_sided_pairs).
+/// @param per_node_boxes one box per node, each containing its node
+template <int Dim>
+VoronoiDiagram<Dim> voronoi(const KdTree<Dim>& tree, std::span<const Box<Dim>> per_node_boxes,
+                            const VoronoiOptions& opt = {}) {
+  if (static_cast<Index>(per_node_boxes.size()) != tree.size())
+    raise("voronoi: ", per_node_boxes.size(), " per-node boxes for ", tree.size(), " nodes");
+  return detail::voronoi_impl<Dim>(
+      tree,
+      [per_node_boxes](Index I) -> const Box<Dim>& { return per_node_boxes[static_cast<std::size_t>(I)]; },
+      opt);
+}
+
+/// The Voronoi cell of one node, clipped to `box`, with its vertices (whatever
+/// `opt.keep_vertices`): used to update the spacing only where a refinement reached.
+/// @throws meld::Error if the node lies outside the box or coincides with another node
+template <int Dim>
+VoronoiCell<Dim> voronoi_cell(const KdTree<Dim>& tree, Index node, const Box<Dim>& box,
+                              const VoronoiOptions& opt = {}) {
+  if (node < 0 || node >= tree.size())
+    raise("voronoi_cell: node ", node, " is not in the tree of ", tree.size());
+  detail::check_voronoi_options(opt);
+  detail::check_voronoi_box(tree, node, box);
+  detail::VoronoiWorker<Dim> worker(tree, opt);
+  worker.build(node, box);
+  VoronoiCell<Dim> c;
+  c.volume = worker.cell().volume();
+  c.h = worker.h();
+  if (opt.neighbours) {
+    worker.cell().neighbours(c.neighbours);
+    std::sort(c.neighbours.begin(), c.neighbours.end());
+  }
+  worker.cell().vertices(c.vertices, tree.point(node));
+  return c;
+}
+
+}  // namespace meld
