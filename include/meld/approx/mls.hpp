@@ -14,11 +14,9 @@
 #include <meld/core/shape_values.hpp>
 #include <meld/core/types.hpp>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include <cmath>
-#include <limits>
 #include <string_view>
 #include <type_traits>
 
@@ -154,6 +152,7 @@ class MLS {
   // Per-node work runs over packets of L nodes held in Eigen fixed-size arrays (one SIMD register
   // each), on structure-of-arrays copies in the scratch of `out`, padded to a multiple of L with
   // nodes of zero weight so that no packet needs a scalar tail.
+  // L is Eigen's packet width for double: 2 (SSE2), 4 (AVX), 8 (AVX-512).
   static constexpr int L = Eigen::internal::packet_traits<double>::size;
   using Packet = Eigen::Array<double, L, 1>;
   static Eigen::Map<Packet> at(double* p, int a) { return Eigen::Map<Packet>(p + a); }
