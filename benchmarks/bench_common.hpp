@@ -5,6 +5,7 @@
 #include <meld/core/types.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <random>
 #include <vector>
 
@@ -24,7 +25,10 @@ template <int Dim>
 std::vector<SupportCase<Dim>> make_support_cases(int k, int cases, unsigned seed = 12345) {
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> jitter(-0.25, 0.25), cell(0.0, 1.0);
-  const int m = 8;  // lattice m^Dim around the origin, enough for k <= 128
+  // Lattice of (m+1)^Dim nodes around the origin, at least 4k of them so the k nearest nodes of a
+  // point in the central cell never reach its edge (m = 8 in 3D; 2D needs more for large k).
+  int m = 8;
+  while (static_cast<int>(std::pow(m + 1, Dim)) < 4 * k) m += 2;
   std::vector<Vec<Dim>> lattice;
   Eigen::Array<int, Dim, 1> ijk = Eigen::Array<int, Dim, 1>::Constant(-m / 2);
   for (;;) {
