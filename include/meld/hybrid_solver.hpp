@@ -8,6 +8,8 @@
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
+#include <meld/efg/efg_zone.hpp>
+#include <meld/geometry/box.hpp>
 #include <meld/io/vtu.hpp>
 #include <meld/material/stress_measures.hpp>
 #include <meld/material/tangent.hpp>
@@ -74,13 +76,21 @@ class HybridSolver {
       int gauss_order = 2;  ///< Gauss points per direction in FE elements
     } fe{};
     struct Efg {
-      double dmax = 1.5;                   ///< support size factor d_max^a, d_I = dmax h_I
+      /// support size factor d_max^a, d_I = dmax h_I; 1.5 in 3D (DESIGN 4), 2.0 in 2D, where h = a/sqrt(2)
+      /// on a grid and 1.5 h would not reach the opposite corner of a point's own cell
+      double dmax = Dim == 3 ? 1.5 : 2.0;
       int gauss_order = Dim == 3 ? 3 : 4;  ///< Gauss points per direction in background cells
+      /// Variationally consistent integration (exact linear patch test, unsymmetric tangent); on by
+      /// default when the linear solver handles unsymmetric matrices (meld::apply_vci).
+      bool vci = !Solver::symmetric_only;
     } efg{};
   };
 
   explicit HybridSolver(Mesh<Dim> mesh, Params params = {})
-      : mesh_(std::move(mesh)), params_(std::move(params)), material_(params_.material) {
+      : mesh_(std::move(mesh)),
+        params_(std::move(params)),
+        material_(params_.material),
+        family_(params_.shape) {
     mesh_.validate();
     zones_.assign(static_cast<std::size_t>(mesh_.num_cells()), Zone::fe);
     levels_.assign(static_cast<std::size_t>(mesh_.num_cells()), 0);
@@ -95,6 +105,35 @@ class HybridSolver {
   Index num_efg_cells() const { return mesh_.num_cells() - num_fe_cells(); }
   const std::vector<Zone>& zones() const { return zones_; }
   const std::vector<int>& levels() const { return levels_; }
+
+  /// Make the given cells EFG background cells (same nodes, same DOFs). Before the first step.
+  void convert_to_efg(std::span<const Index> cells) {
+    if (engine_) raise("convert_to_efg: the discretisation is fixed once the first step has been solved");
+    for (Index c : cells) {
+      if (c < 0 || c >= mesh_.num_cells()) raise("convert_to_efg: cell ", c, " does not exist");
+      zones_[static_cast<std::size_t>(c)] = Zone::efg;
+    }
+  }
+  /// Make every cell whose centroid lies in `box` an EFG background cell; returns how many.
+  Index convert_region_to_efg(const Box<Dim>& box) {
+    std::vector<Index> cells;
+    for (Index c = 0; c < mesh_.num_cells(); ++c)
+      if (box.contains(mesh_.centroid(c))) cells.push_back(c);
+    convert_to_efg(cells);
+    return static_cast<Index>(cells.size());
+  }
+  /// The EFG zone (nodes, spacing, supports) of the current discretisation.
+  const EfgZone<Dim>& efg_zone() const {
+    ensure_engine();
+    return *efg_;
+  }
+  const Family& family() const { return family_; }
+  /// Warnings about the discretisation (essential conditions on faces that are not on the convex
+  /// hull of the EFG nodes reaching them), one sentence each.
+  const std::vector<std::string>& warnings() const {
+    ensure_engine();
+    return warnings_;
+  }
 
   /// `u_k = 0` on the nodes of a node set.
   void fix(const std::string& node_set, int component) {
@@ -222,14 +261,70 @@ class HybridSolver {
   void build_discretisation() {
     points_ = {};
     centres_ = {};
-    std::vector<Index> fe;
+    std::vector<Index> fe, efg;
     for (Index c = 0; c < mesh_.num_cells(); ++c)
-      if (zones_[static_cast<std::size_t>(c)] == Zone::fe) fe.push_back(c);
+      (zones_[static_cast<std::size_t>(c)] == Zone::fe ? fe : efg).push_back(c);
     add_fe_points<Dim>(mesh_, fe, params_.fe.gauss_order, points_, params_.fe.fbar ? &centres_ : nullptr);
+    efg_ = std::make_unique<EfgZone<Dim>>(mesh_, efg, params_.efg.dmax);
+    if (!efg_->empty()) {
+      add_efg_points<Dim>(mesh_, *efg_, family_, params_.efg.gauss_order, points_);
+      if (params_.efg.vci) {
+        if (Solver::symmetric_only)
+          raise(
+              "variationally consistent integration makes the EFG tangent unsymmetric: use an LU-type solver "
+              "(e.g. meld::SparseLU, --solver lu) or set params.efg.vci = false, not '",
+              Solver::name, "'");
+        std::vector<char> is_efg(zones_.size());
+        for (std::size_t c = 0; c < zones_.size(); ++c) is_efg[c] = zones_[c] == Zone::efg;
+        apply_vci<Dim>(mesh_, is_efg, *efg_, family_, params_.efg.gauss_order, points_);
+      }
+    }
     points_.shrink();
+    check_essential_faces();
     engine_ = std::make_unique<Engine>(points_, params_.fe.fbar ? &centres_ : nullptr,
                                        make_dof_map<Dim>(mesh_.num_nodes(), bcs_), bcs_, mesh_.nodes,
                                        material_, Solver(params_.solver), params_.newton);
+  }
+
+  // DESIGN 5: essential conditions on nodal values are exact on an EFG face only if the face lies on
+  // the convex hull of the EFG nodes that reach it (weak Kronecker delta). Say where it does not.
+  void check_essential_faces() {
+    warnings_.clear();
+    if (efg_->empty()) return;
+    std::vector<std::string> checked;
+    Support<Dim> s;
+    for (const auto& bc : bcs_) {
+      if (std::find(checked.begin(), checked.end(), bc.name) != checked.end()) continue;
+      checked.push_back(bc.name);
+      const auto it = mesh_.face_sets.find(bc.name);
+      if (it == mesh_.face_sets.end()) continue;
+      Index bad = 0, first = -1;
+      for (const auto& cf : it->second) {
+        if (zones_[static_cast<std::size_t>(cf.cell)] != Zone::efg) continue;
+        const auto fc = face_corners<Dim>(cf.face);
+        Vec<Dim> centre = Vec<Dim>::Zero();
+        for (int a : fc)
+          centre +=
+              mesh_.nodes.col(mesh_.cells[static_cast<std::size_t>(cf.cell)][static_cast<std::size_t>(a)]);
+        centre /= static_cast<double>(fc.size());
+        const Vec<Dim> n = (centre - mesh_.centroid(cf.cell)).normalized();
+        efg_->query(centre, s);
+        double h = 0.0;
+        for (int a = 0; a < s.n; ++a) h = std::max(h, s.d()[a]);
+        for (int a = 0; a < s.n; ++a)
+          if ((s.X().col(a) - centre).dot(n) > 1e-8 * h) {
+            if (first < 0) first = cf.cell;
+            ++bad;
+            break;
+          }
+      }
+      if (bad)
+        warnings_.push_back(
+            detail::cat("face set '", bc.name, "': ", bad, " face(s) of EFG cells (the first of cell ",
+                        mesh_.cell_id(first),
+                        ") are not on the convex hull of the EFG nodes that reach them; the "
+                        "essential condition on their nodal values is then not exact between the nodes"));
+    }
   }
 
   Mesh<Dim> mesh_;
@@ -238,7 +333,10 @@ class HybridSolver {
   std::vector<Zone> zones_;
   std::vector<int> levels_;
   std::vector<Dirichlet<Dim>> bcs_;
+  Family family_;
   PointTable<Dim> points_, centres_;
+  std::unique_ptr<EfgZone<Dim>> efg_;
+  std::vector<std::string> warnings_;
   std::unique_ptr<Engine> engine_;
 };
 

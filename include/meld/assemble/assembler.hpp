@@ -77,8 +77,8 @@ class Assembler {
                           Tangent tangent = Tangent::compute, const Eigen::VectorXd* du_prescribed = nullptr,
                           Eigen::VectorXd* k_fc_du = nullptr) {
     MELD_ASSERT(u.size() == dofs_->num_dofs(), "assemble: u must be a full DOF vector");
-    MELD_ASSERT(static_cast<Index>(old_states.size()) == T.size() &&
-                    static_cast<Index>(new_states.size()) == T.size(),
+    MELD_ASSERT(static_cast<Index>(old_states.size()) == pts_->size() &&
+                    static_cast<Index>(new_states.size()) == pts_->size(),
                 "assemble: one material state per integration point");
     f_int.setZero(dofs_->num_dofs());
     if (tangent == Tangent::compute) std::fill(K_.valuePtr(), K_.valuePtr() + K_.nonZeros(), 0.0);
@@ -310,14 +310,15 @@ class Assembler {
     TangentD A;
     for (Index q = cell_pt_[static_cast<std::size_t>(c)]; q < cell_pt_[static_cast<std::size_t>(c) + 1];
          ++q) {
-      const auto G = T.grads(q);
+      const auto G = T.grads(q);        // trial gradients: F and the tangent's columns
+      const auto Gt = T.test_grads(q);  // test gradients: f and the tangent's rows
       const int n = T.num_nodes(q);
       const Index off = T.offset[static_cast<std::size_t>(q)];
       const Mat<Dim> F = deformation_gradient(T, q, u);
       const Index z = centres_ ? T.fbar_point[static_cast<std::size_t>(q)] : Index(-1);
       // F-bar: Fbar = c F with c = (J0 / J)^(1/Dim), J0 = det F at the cell centre.
       double cf = 1.0;
-      Mat<Dim> F0;
+      Mat<Dim> F0 = Mat<Dim>::Identity();  // set below for F-bar points
       if (z >= 0) {
         F0 = deformation_gradient(*centres_, z, u);
         const double J = F.determinant(), J0 = F0.determinant();
@@ -340,14 +341,14 @@ class Assembler {
       const double wq = T.weight[static_cast<std::size_t>(q)];
       // f = int g P grad N with g = c^(1 - Dim) (g = 1 without F-bar).
       const double g = z >= 0 ? std::pow(cf, 1 - Dim) : 1.0;
-      const Eigen::Matrix<double, Dim, Eigen::Dynamic> PG = (wq * g) * P * G;
+      const Eigen::Matrix<double, Dim, Eigen::Dynamic> PG = (wq * g) * P * Gt;
       for (int a = 0; a < n; ++a) w.f.template segment<Dim>(local(off + a) * Dim) += PG.col(a);
       if (tangent == Tangent::skip) continue;
       const double s = wq * g * cf;
       for (int a = 0; a < n; ++a) {
         // Ma(i, k + Dim L) = sum_J G(J, a) A(i + Dim J, k + Dim L)
         Eigen::Matrix<double, Dim, Dim* Dim> Ma = Eigen::Matrix<double, Dim, Dim * Dim>::Zero();
-        for (int J = 0; J < Dim; ++J) Ma.noalias() += G(J, a) * A.template middleRows<Dim>(Dim * J);
+        for (int J = 0; J < Dim; ++J) Ma.noalias() += Gt(J, a) * A.template middleRows<Dim>(Dim * J);
         const int ra = local(off + a) * Dim;
         for (int b = 0; b < n; ++b) {
           Mat<Dim> blk = Mat<Dim>::Zero();
@@ -365,7 +366,7 @@ class Assembler {
         Eigen::Matrix<double, Dim * Dim, 1> AF =
             A * Eigen::Map<const Eigen::Matrix<double, Dim * Dim, 1>>(F.data());
         const Mat<Dim> S = cf * Eigen::Map<const Mat<Dim>>(AF.data()) + (1.0 - Dim) * P;
-        w.Q = S * G;
+        w.Q = S * Gt;
         const double s2 = wq * g / Dim;
         for (int a = 0; a < n; ++a)
           for (int b = 0; b < n; ++b)

@@ -29,6 +29,9 @@ struct PointTable {
   std::vector<Vec<Dim>> X;     ///< reference position of each point
   std::vector<Index> cell;     ///< the element or background cell the point belongs to
   std::vector<Index> fbar_point;
+  /// Test-function gradients where they differ from `dN` (Petrov-Galerkin, e.g. after the
+  /// variationally consistent integration correction of EFG points); empty otherwise.
+  PointMatrix<Dim> dNt;
 
   Index size() const { return static_cast<Index>(weight.size()); }
   int num_nodes(Index q) const { return static_cast<int>(offset[q + 1] - offset[q]); }
@@ -36,6 +39,11 @@ struct PointTable {
     return {node.data() + offset[static_cast<std::size_t>(q)], static_cast<std::size_t>(num_nodes(q))};
   }
   auto grads(Index q) const { return dN.middleCols(offset[static_cast<std::size_t>(q)], num_nodes(q)); }
+  bool has_test_gradients() const { return dNt.cols() > 0; }
+  /// Test-function gradients of point q (`dN` unless a correction was applied).
+  auto test_grads(Index q) const {
+    return (has_test_gradients() ? dNt : dN).middleCols(offset[static_cast<std::size_t>(q)], num_nodes(q));
+  }
   auto values(Index q) const { return N.segment(offset[static_cast<std::size_t>(q)], num_nodes(q)); }
   double total_weight() const {
     double s = 0.0;
@@ -67,6 +75,7 @@ struct PointTable {
   void shrink() {
     N.conservativeResize(offset.back());
     dN.conservativeResize(Dim, offset.back());
+    if (has_test_gradients()) dNt.conservativeResize(Dim, offset.back());
   }
 };
 

@@ -1,0 +1,329 @@
+#pragma once
+/// @file
+/// The EFG zone of a hybrid discretisation: background cells (former FE elements and their
+/// children), the EFG node set (every node of an EFG cell, interface nodes included), the nodes'
+/// Voronoi spacing and supports, and the tables of N and grad N at the background cells' Gauss
+/// points (DESIGN.md sections 4 and 5).
+
+#include <meld/approx/support.hpp>
+#include <meld/assemble/point_table.hpp>
+#include <meld/core/concepts.hpp>
+#include <meld/core/error.hpp>
+#include <meld/fe/element.hpp>
+#include <meld/fe/gauss.hpp>
+#include <meld/geometry/box.hpp>
+#include <meld/geometry/kdtree.hpp>
+#include <meld/geometry/voronoi.hpp>
+#include <meld/mesh/mesh.hpp>
+
+#include <Eigen/Geometry>
+
+#include <algorithm>
+#include <limits>
+#include <span>
+#include <vector>
+
+#if defined(MELD_HAVE_OPENMP)
+#include <omp.h>
+#endif
+
+namespace meld {
+
+/// Nodes, spacing and supports of the EFG zone. Node ids are global (mesh) ids; the kd-tree and
+/// the radii use the zone's local numbering, `nodes[local] = global`.
+template <int Dim>
+class EfgZone {
+ public:
+  EfgZone() = default;
+  // The support search refers to the zone's own kd-tree: the zone stays where it was built.
+  EfgZone(const EfgZone&) = delete;
+  EfgZone& operator=(const EfgZone&) = delete;
+
+  /// Build the zone of the given background cells of `mesh` with support factor `dmax`
+  /// (`d_I = dmax h_I`). Each node's Voronoi cell is clipped to the bounding box of its incident
+  /// EFG cells, which keeps the spacing local in graded meshes and next to holes.
+  EfgZone(const Mesh<Dim>& mesh, std::vector<Index> cells, double dmax)
+      : cells_(std::move(cells)), dmax_(dmax) {
+    if (!(dmax > 0.0)) raise("EFG zone: the support factor d_max must be positive, got ", dmax);
+    std::sort(cells_.begin(), cells_.end());
+    cells_.erase(std::unique(cells_.begin(), cells_.end()), cells_.end());
+    local_.assign(static_cast<std::size_t>(mesh.num_nodes()), -1);
+    for (Index c : cells_) {
+      if (c < 0 || c >= mesh.num_cells()) raise("EFG zone: cell ", c, " does not exist");
+      for (Index I : mesh.cells[static_cast<std::size_t>(c)]) local_[static_cast<std::size_t>(I)] = 0;
+    }
+    for (Index I = 0; I < mesh.num_nodes(); ++I)
+      if (local_[static_cast<std::size_t>(I)] == 0) {
+        local_[static_cast<std::size_t>(I)] = static_cast<Index>(nodes_.size());
+        nodes_.push_back(I);
+      }
+    if (cells_.empty()) return;
+    PointMatrix<Dim> X(Dim, static_cast<Index>(nodes_.size()));
+    for (std::size_t a = 0; a < nodes_.size(); ++a) X.col(static_cast<Index>(a)) = mesh.nodes.col(nodes_[a]);
+    // Per-node box: the bounding box of the node's incident EFG cells.
+    std::vector<Box<Dim>> boxes(nodes_.size());
+    for (auto& b : boxes) {
+      b.lo.setConstant(std::numeric_limits<double>::infinity());
+      b.hi.setConstant(-std::numeric_limits<double>::infinity());
+    }
+    for (Index c : cells_) {
+      const auto Xe = mesh.cell_coordinates(c);
+      const Vec<Dim> lo = Xe.rowwise().minCoeff(), hi = Xe.rowwise().maxCoeff();
+      for (Index I : mesh.cells[static_cast<std::size_t>(c)]) {
+        auto& b = boxes[static_cast<std::size_t>(local_[static_cast<std::size_t>(I)])];
+        b.lo = b.lo.cwiseMin(lo);
+        b.hi = b.hi.cwiseMax(hi);
+      }
+    }
+    tree_.build(std::move(X));
+    VoronoiOptions vo;
+    vo.neighbours = false;
+    voronoi_ = voronoi<Dim>(tree_, std::span<const Box<Dim>>(boxes), vo);
+    search_ = SupportSearch<Dim>(tree_, dmax_ * voronoi_.h);
+  }
+
+  bool empty() const { return cells_.empty(); }
+  const std::vector<Index>& cells() const { return cells_; }
+  /// Global ids of the EFG nodes.
+  const std::vector<Index>& nodes() const { return nodes_; }
+  /// Local index of a global node, or -1 if it is not an EFG node.
+  Index local(Index global) const { return local_[static_cast<std::size_t>(global)]; }
+  bool contains_node(Index global) const { return local(global) >= 0; }
+  const KdTree<Dim>& tree() const { return tree_; }
+  const SupportSearch<Dim>& supports() const { return search_; }
+  /// Nodal spacing `h_I` (local numbering).
+  const Eigen::VectorXd& spacing() const { return voronoi_.h; }
+  double dmax() const { return dmax_; }
+
+  /// The support of `x` with global node ids in `s.nodes` (positions and radii gathered).
+  void query(const Vec<Dim>& x, Support<Dim>& s) const {
+    search_.query(x, s);
+    for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
+  }
+
+ private:
+  std::vector<Index> cells_, nodes_, local_;
+  double dmax_ = 1.5;
+  KdTree<Dim> tree_;
+  VoronoiDiagram<Dim> voronoi_;
+  SupportSearch<Dim> search_;
+};
+
+/// Evaluate `family` at the `order`^Dim Gauss points of every background cell of `zone` and
+/// append the points (reference weights, global node ids, N, grad N) to `table`, cell by cell in
+/// the zone's order. Raises meld::Error naming the cell and the point's position when an
+/// evaluation does not converge (never uses an invalid point).
+template <int Dim, ShapeFunctionFamily Family>
+void add_efg_points(const Mesh<Dim>& mesh, const EfgZone<Dim>& zone, const Family& family, int order,
+                    PointTable<Dim>& table) {
+  const auto& cells = zone.cells();
+  const TensorGauss<Dim> rule(order);
+  const auto nq = static_cast<std::size_t>(rule.size());
+  // Per cell: Gauss points in the reference configuration, then shape functions, in parallel.
+  std::vector<PointTable<Dim>> parts(cells.size());
+  struct Failure {
+    Index cell = -1, point = -1;
+    Vec<Dim> x = Vec<Dim>::Zero();
+    ShapeStatus status = ShapeStatus::converged;
+    int n = 0;
+    double detJ = 1.0;
+  };
+  std::vector<Failure> failures(cells.size());
+  const auto n_cells = static_cast<std::int64_t>(cells.size());
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel
+#endif
+  {
+    Support<Dim> s;
+    ShapeValues<Dim> v;
+    Eigen::Matrix<double, corners_per_cell<Dim>, 1> Nc;
+    Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dNc;
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 4)
+#endif
+    for (std::int64_t k = 0; k < n_cells; ++k) {
+      const Index c = cells[static_cast<std::size_t>(k)];
+      const auto Xe = mesh.cell_coordinates(c);
+      auto& part = parts[static_cast<std::size_t>(k)];
+      for (std::size_t q = 0; q < nq; ++q) {
+        const double detJ = cell_shape_gradients<Dim>(Xe, rule.points[q], Nc, dNc);
+        const Vec<Dim> x = Xe * Nc;
+        if (!(detJ > 0.0)) {
+          failures[static_cast<std::size_t>(k)] = {c,   static_cast<Index>(q), x, ShapeStatus::singular, 0,
+                                                   detJ};
+          break;
+        }
+        zone.query(x, s);
+        const auto st = family.evaluate(x, s.X(), s.d(), v);
+        if (st != ShapeStatus::converged) {
+          failures[static_cast<std::size_t>(k)] = {c, static_cast<Index>(q), x, st, s.n, detJ};
+          break;
+        }
+        part.add(rule.weights[q] * detJ, x, c, s.nodes, v.N(), v.dN());
+      }
+    }
+  }
+  for (const auto& f : failures)
+    if (f.cell >= 0 && !(f.detJ > 0.0))
+      raise("EFG cell ", mesh.cell_id(f.cell), " is inverted or degenerate: det J = ", f.detJ,
+            " at Gauss point ", f.point);
+    else if (f.cell >= 0)
+      raise("EFG cell ", mesh.cell_id(f.cell), ": integration point ", f.point, " at (", f.x.transpose(),
+            ") has shape-function status ", to_string(f.status), " with ", f.n,
+            " support nodes (d_max = ", zone.dmax(), ")");
+  for (const auto& part : parts)
+    for (Index q = 0; q < part.size(); ++q)
+      table.add(part.weight[static_cast<std::size_t>(q)], part.X[static_cast<std::size_t>(q)],
+                part.cell[static_cast<std::size_t>(q)], part.nodes(q), part.values(q), part.grads(q));
+}
+
+namespace detail {
+
+/// Gauss points of a cell face with outward area vectors: positions x_f and `w_f * dA/ds dt`
+/// (so that sum_f N(x_f) a_f approximates int N n dS), and the bilinear (linear) corner shape
+/// functions of the face at each point. The face corners are ordered counter-clockwise seen from
+/// outside (meld::face_corners), which makes the area vector point outwards.
+template <int Dim>
+struct FaceQuadrature {
+  std::vector<Vec<Dim>> x, area;
+  std::vector<std::array<double, corners_per_face<Dim>>> Nc;
+};
+
+template <int Dim>
+FaceQuadrature<Dim> face_quadrature(const Eigen::Matrix<double, Dim, corners_per_face<Dim>>& Xf, int order) {
+  FaceQuadrature<Dim> fq;
+  const auto g = gauss_legendre(order);
+  if constexpr (Dim == 2) {
+    for (std::size_t i = 0; i < g.points.size(); ++i) {
+      const double s = g.points[i];
+      const std::array<double, 2> N{0.5 * (1 - s), 0.5 * (1 + s)};
+      const Vec<2> t = 0.5 * (Xf.col(1) - Xf.col(0));
+      fq.x.push_back(N[0] * Xf.col(0) + N[1] * Xf.col(1));
+      fq.area.push_back(g.weights[i] * Vec<2>(t[1], -t[0]));
+      fq.Nc.push_back(N);
+    }
+  } else {
+    constexpr int sc[4] = {-1, 1, 1, -1}, tc[4] = {-1, -1, 1, 1};
+    for (std::size_t i = 0; i < g.points.size(); ++i)
+      for (std::size_t j = 0; j < g.points.size(); ++j) {
+        const double s = g.points[i], t = g.points[j];
+        std::array<double, 4> N;
+        Vec<3> x = Vec<3>::Zero(), xs = Vec<3>::Zero(), xt = Vec<3>::Zero();
+        for (int c = 0; c < 4; ++c) {
+          N[c] = 0.25 * (1 + sc[c] * s) * (1 + tc[c] * t);
+          x += N[c] * Xf.col(c);
+          xs += 0.25 * sc[c] * (1 + tc[c] * t) * Xf.col(c);
+          xt += 0.25 * tc[c] * (1 + sc[c] * s) * Xf.col(c);
+        }
+        fq.x.push_back(x);
+        fq.area.push_back(g.weights[i] * g.weights[j] * xs.cross(xt));
+        fq.Nc.push_back(N);
+      }
+  }
+  return fq;
+}
+
+}  // namespace detail
+
+/// Variationally consistent integration (Chen, Hillman & Rueter 2013) of the EFG points of `table`:
+/// Gauss quadrature of meshfree shape functions does not satisfy the discrete divergence theorem
+/// `sum_q w_q grad N_a(x_q) = int_{dOmega} N_a n dS`, which the linear patch test needs. The test
+/// gradients are corrected per node,
+/// @f[ \tilde\nabla N_a = \nabla N_a + \xi_a N_a, \quad
+///     \xi_a = \Big(b_a - \sum_q w_q \nabla N_a(x_q)\Big) \Big/ \sum_q w_q N_a(x_q), @f]
+/// with `b_a` the boundary integral over the EFG zone's boundary: on faces shared with an FE element
+/// the FE trace is used (so the interface terms of the two zones cancel and the coupled patch test
+/// is passed for any interface), elsewhere the EFG trace at face Gauss points. Trial gradients stay
+/// as they are, so the tangent becomes unsymmetric (Petrov-Galerkin).
+/// @param is_efg one flag per mesh cell; @param order Gauss points per face direction.
+template <int Dim, ShapeFunctionFamily Family>
+void apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, const EfgZone<Dim>& zone,
+               const Family& family, int order, PointTable<Dim>& table) {
+  const Index nn = mesh.num_nodes();
+  PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
+  Eigen::VectorXd m = Eigen::VectorXd::Zero(nn);
+  // Faces of EFG cells that are not shared with another EFG cell.
+  using Key = std::array<Index, corners_per_face<Dim>>;
+  std::vector<std::pair<Key, CellFace>> faces;
+  for (Index c = 0; c < mesh.num_cells(); ++c)
+    for (int f = 0; f < faces_per_cell<Dim>; ++f) {
+      Key k;
+      const auto fc = face_corners<Dim>(f);
+      for (int a = 0; a < corners_per_face<Dim>; ++a)
+        k[static_cast<std::size_t>(a)] =
+            mesh.cells[static_cast<std::size_t>(c)]
+                      [static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])];
+      std::sort(k.begin(), k.end());
+      faces.push_back({k, {c, f}});
+    }
+  std::sort(faces.begin(), faces.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+  Support<Dim> s;
+  ShapeValues<Dim> v;
+  for (std::size_t i = 0; i < faces.size();) {
+    std::size_t j = i;
+    int n_efg = 0;
+    bool has_fe = false;
+    CellFace own{-1, 0};
+    for (; j < faces.size() && faces[j].first == faces[i].first; ++j) {
+      if (is_efg[static_cast<std::size_t>(faces[j].second.cell)]) {
+        ++n_efg;
+        own = faces[j].second;
+      } else {
+        has_fe = true;
+      }
+    }
+    i = j;
+    if (n_efg != 1) continue;  // interior of the EFG zone, or no EFG cell at all
+    const auto fc = face_corners<Dim>(own.face);
+    Eigen::Matrix<double, Dim, corners_per_face<Dim>> Xf;
+    std::array<Index, corners_per_face<Dim>> ids;
+    for (int a = 0; a < corners_per_face<Dim>; ++a) {
+      ids[static_cast<std::size_t>(a)] =
+          mesh.cells[static_cast<std::size_t>(own.cell)]
+                    [static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])];
+      Xf.col(a) = mesh.nodes.col(ids[static_cast<std::size_t>(a)]);
+    }
+    const auto fq = detail::face_quadrature<Dim>(Xf, order);
+    for (std::size_t q = 0; q < fq.x.size(); ++q) {
+      if (has_fe) {  // FE-EFG interface: the FE trace of the face's corner nodes
+        for (int a = 0; a < corners_per_face<Dim>; ++a)
+          b.col(ids[static_cast<std::size_t>(a)]) += fq.Nc[q][static_cast<std::size_t>(a)] * fq.area[q];
+        continue;
+      }
+      zone.query(fq.x[q], s);
+      const auto st = family.evaluate_values(fq.x[q], s.X(), s.d(), v);
+      if (st != ShapeStatus::converged)
+        raise("EFG cell ", mesh.cell_id(own.cell), ": boundary integration point at (", fq.x[q].transpose(),
+              ") has shape-function status ", to_string(st), " with ", s.n, " support nodes");
+      for (int a = 0; a < s.n; ++a) b.col(s.nodes[static_cast<std::size_t>(a)]) += v.N()[a] * fq.area[q];
+    }
+  }
+  // Domain sums over the EFG points.
+  std::vector<char> efg_point(static_cast<std::size_t>(table.size()), 0);
+  for (Index q = 0; q < table.size(); ++q) {
+    if (!is_efg[static_cast<std::size_t>(table.cell[static_cast<std::size_t>(q)])]) continue;
+    efg_point[static_cast<std::size_t>(q)] = 1;
+    const double w = table.weight[static_cast<std::size_t>(q)];
+    const auto ids = table.nodes(q);
+    const auto N = table.values(q);
+    const auto G = table.grads(q);
+    for (std::size_t a = 0; a < ids.size(); ++a) {
+      S.col(ids[a]) += w * G.col(static_cast<Eigen::Index>(a));
+      m[ids[a]] += w * N[static_cast<Eigen::Index>(a)];
+    }
+  }
+  PointMatrix<Dim> xi = PointMatrix<Dim>::Zero(Dim, nn);
+  for (Index I : zone.nodes())
+    if (m[I] > 0.0) xi.col(I) = (b.col(I) - S.col(I)) / m[I];
+  table.dNt = table.dN;
+  for (Index q = 0; q < table.size(); ++q) {
+    if (!efg_point[static_cast<std::size_t>(q)]) continue;
+    const auto ids = table.nodes(q);
+    const auto N = table.values(q);
+    const Index off = table.offset[static_cast<std::size_t>(q)];
+    for (std::size_t a = 0; a < ids.size(); ++a)
+      table.dNt.col(off + static_cast<Index>(a)) += N[static_cast<Eigen::Index>(a)] * xi.col(ids[a]);
+  }
+}
+
+}  // namespace meld
