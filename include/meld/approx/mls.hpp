@@ -15,54 +15,13 @@
 #include <meld/core/types.hpp>
 
 #include <Eigen/Core>
+#include <Eigen/LU>
 
 #include <cmath>
 #include <string_view>
 #include <type_traits>
 
 namespace meld {
-
-namespace detail {
-
-/// Inverse of a small symmetric positive definite matrix through its Cholesky factor
-/// @f$ A = L L^T, A^{-1} = L^{-T} L^{-1} @f$, reading the lower triangle of `A` only.
-/// @return false (and `Ainv` unspecified) if a pivot is not positive: `A` is not positive definite
-/// to working precision.
-template <int M>
-bool spd_inverse(const Eigen::Matrix<double, M, M>& A, Eigen::Matrix<double, M, M>& Ainv) noexcept {
-  // Loops with compile-time bounds; at M <= 4 the compiler unrolls them completely.
-  double L[M][M] = {}, Li[M][M] = {}, inv_diag[M];
-  for (int j = 0; j < M; ++j) {
-    double d = A(j, j);
-    for (int k = 0; k < j; ++k) d -= L[j][k] * L[j][k];
-    if (!(d > 0.0)) return false;
-    inv_diag[j] = 1.0 / std::sqrt(d);
-    for (int i = j + 1; i < M; ++i) {
-      double v = A(i, j);
-      for (int k = 0; k < j; ++k) v -= L[i][k] * L[j][k];
-      L[i][j] = v * inv_diag[j];
-    }
-  }
-  // L^{-1}, lower triangular, column by column.
-  for (int j = 0; j < M; ++j) {
-    Li[j][j] = inv_diag[j];
-    for (int i = j + 1; i < M; ++i) {
-      double v = 0.0;
-      for (int k = j; k < i; ++k) v -= L[i][k] * Li[k][j];
-      Li[i][j] = v * inv_diag[i];
-    }
-  }
-  // A^{-1}_{ij} = sum_{k >= max(i, j)} Li_{ki} Li_{kj}.
-  for (int j = 0; j < M; ++j)
-    for (int i = j; i < M; ++i) {
-      double v = 0.0;
-      for (int k = i; k < M; ++k) v += Li[k][i] * Li[k][j];
-      Ainv(i, j) = Ainv(j, i) = v;
-    }
-  return true;
-}
-
-}  // namespace detail
 
 /// Moving least squares shape functions with a linear basis (Lancaster & Salkauskas 1981,
 /// Belytschko, Lu & Gu 1994).
@@ -229,14 +188,16 @@ class MLS {
       A(k + 1, 0) = acc_wx[k].sum();
       for (int l = 0; l <= k; ++l) A(k + 1, l + 1) = acc_wxx[k][l].sum();
     }
-    Moment Ainv;
-    if (!detail::spd_inverse(A, Ainv)) return fail<Grad>(out, ShapeStatus::singular);
-    // Reciprocal condition number in the 1-norm, A symmetric.
+    for (int k = 0; k <= Dim; ++k)
+      for (int l = k + 1; l <= Dim; ++l) A(k, l) = A(l, k);
+    // Eigen's closed-form (cofactor) inverse for 3 x 3 and 4 x 4: no chain of square roots and
+    // divisions as in a Cholesky factorisation, which measurably cost time here, and consistency
+    // errors as small (tests/approx/test_mls.cpp). A is positive semi-definite by construction, so
+    // invertible means positive definite; a singular A shows as a tiny, zero or NaN rcond.
+    const Moment Ainv = A.inverse();
     const double rc =
-        1.0 /
-        (A.template selfadjointView<Eigen::Lower>().toDenseMatrix().cwiseAbs().colwise().sum().maxCoeff() *
-         Ainv.cwiseAbs().colwise().sum().maxCoeff());
-    if (!(rc >= params_.rcond)) return fail<Grad>(out, ShapeStatus::singular);
+        1.0 / (A.cwiseAbs().colwise().sum().maxCoeff() * Ainv.cwiseAbs().colwise().sum().maxCoeff());
+    if (!(rc > 0.0 && rc >= params_.rcond)) return fail<Grad>(out, ShapeStatus::singular);
 
     // phi_a = gamma^T p_a with gamma = A^{-1} e_1; N_a = w_a phi_a. Then u_a = c_a phi_a and
     // G = E + sum_a u_a p_a xi_a^T (its lower Dim x Dim block is symmetric).
