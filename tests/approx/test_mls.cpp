@@ -1,6 +1,8 @@
 // MLS shape functions (DESIGN.md 3.2) and the MLS fit (DESIGN.md 8): consistency, gradients
 // against finite differences, failure statuses, and the fit's exactness and convergence.
 #include <meld/approx/mls.hpp>
+#include <meld/approx/support.hpp>
+#include <meld/geometry/kdtree.hpp>
 
 #include <doctest/doctest.h>
 
@@ -10,6 +12,7 @@
 #include <cmath>
 #include <random>
 #include <type_traits>
+#include <vector>
 
 namespace {
 
@@ -420,4 +423,50 @@ TEST_CASE("mls_fit leaves the fit alone when the samples cannot carry a linear f
   CHECK(meld::mls_fit(mls, meld::Vec<2>(10, 10), X, Eigen::VectorXd::Constant(4, 2.0), F, fit, work) ==
         meld::ShapeStatus::too_few_nodes);
   CHECK(fit == Eigen::Vector2d(7.0, 8.0));
+}
+
+TEST_CASE_TEMPLATE("MLS at a node position and with gathered supports from SupportSearch", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  constexpr int Dim = T::value;
+  const meld::MLS<Dim> mls;
+  const double h = 0.25;
+  const auto P = lattice<Dim>(Dim == 2 ? 9 : 6, h, 0.3, meld::Vec<Dim>::Zero(), 31u);
+  Eigen::VectorXd radii(P.cols());
+  std::mt19937 rng(2);
+  std::uniform_real_distribution<double> u(2.0, 2.6);
+  for (Eigen::Index i = 0; i < radii.size(); ++i) radii[i] = u(rng) * h;  // variable radii
+  const meld::KdTree<Dim> tree(P);
+  const meld::SupportSearch<Dim> search(tree, radii);
+  meld::Support<Dim> sup;
+  meld::ShapeValues<Dim> v;
+  // Evaluation points: interior node positions (r_a = 0 for that node) and random points.
+  std::vector<meld::Vec<Dim>> points;
+  for (Eigen::Index i = 0; i < P.cols(); ++i)
+    if ((P.col(i).array() > 2 * h).all() && (P.col(i).array() < P.maxCoeff() - 2 * h).all())
+      points.push_back(P.col(i));
+  REQUIRE(points.size() >= 2);
+  for (int q = 0; q < 20; ++q) points.push_back(random_point<Dim>(rng, meld::Vec<Dim>::Constant(2 * h), h));
+  for (const auto& x : points) {
+    search.query(x, sup);
+    REQUIRE(mls.evaluate(x, sup.X(), sup.d(), v) == meld::ShapeStatus::converged);
+    REQUIRE(v.dN().allFinite());
+    const meld::PointMatrix<Dim> X = sup.X();
+    const auto c = consistency<Dim>(x, X, v);
+    CHECK(c.pu < 1e-12);
+    CHECK(c.lin < 1e-12);
+    CHECK(c.grad < 1e-12);
+    CHECK(c.lin_grad < 1e-12);
+    // Gradient by central differences on the same node set.
+    meld::ShapeValues<Dim> vp, vm;
+    const double eps = 1e-6 * h;
+    for (int k = 0; k < Dim; ++k) {
+      meld::Vec<Dim> xp = x, xm = x;
+      xp[k] += eps;
+      xm[k] -= eps;
+      REQUIRE(mls.evaluate_values(xp, sup.X(), sup.d(), vp) == meld::ShapeStatus::converged);
+      REQUIRE(mls.evaluate_values(xm, sup.X(), sup.d(), vm) == meld::ShapeStatus::converged);
+      const Eigen::VectorXd fd = (vp.N() - vm.N()) / (2 * eps);
+      CHECK((fd.transpose() - v.dN().row(k)).cwiseAbs().maxCoeff() < 1e-6 * v.dN().cwiseAbs().maxCoeff());
+    }
+  }
 }
