@@ -264,58 +264,63 @@ class ConvexPolyhedron {
 
     // Conflict zone: vertices strictly outside. Its border is the cycle of directed plane pairs
     // (a -> b) of conflict triangles whose neighbour across (a, b) stays.
-    conflict_.clear(), border_.clear();
+    if (static_cast<int>(conflict_.size()) < nt) conflict_.resize(static_cast<std::size_t>(2 * nt));
+    if (static_cast<int>(border_.size()) < 3 * nt) border_.resize(static_cast<std::size_t>(6 * nt));
+    const double* sv = s_.data();
+    int* conf = conflict_.data();
+    int nc = 0;
     bool farthest_left = false;
     for (int t = 0; t < nt; ++t)
-      if (s_[t] > tp) {
-        conflict_.push_back(t);
+      if (sv[t] > tp) {
+        conf[nc++] = t;
         farthest_left |= r2_[t] >= R2_;
       }
-    for (const int t : conflict_) {
-      const int v[3] = {ta_[t], tb_[t], tc_[t]};
-      for (int e = 0; e < 3; ++e) {
-        const int a = v[e], b = v[e == 2 ? 0 : e + 1];
-        const int u = adj(b, a);
-        if (s_[u] <= tp) border_.push_back({a, b, t, u});
+    Border* bd = border_.data();
+    const int* adj = adj_.data();
+    const std::size_t st = stride_;
+    int nb = 0;
+    for (int i = 0; i < nc; ++i) {
+      const int t = conf[i];
+      const int v[4] = {ta_[t], tb_[t], tc_[t], ta_[t]};
+      for (int k = 0; k < 3; ++k) {
+        const int a = v[k], b = v[k + 1];
+        const int u = adj[static_cast<std::size_t>(b) * st + static_cast<std::size_t>(a)];
+        if (sv[u] > tp) continue;
+        Border& e = bd[nb++];
+        e.a = a, e.b = b;
+        if (sv[u] >= -tp) {  // the kept vertex lies on the plane: the new one is bitwise the same
+          e.x = x_[u], e.y = y_[u], e.z = z_[u];
+        } else {
+          const double l = sv[u] / (sv[u] - sv[t]);
+          e.x = x_[u] + l * (x_[t] - x_[u]), e.y = y_[u] + l * (y_[t] - y_[u]),
+          e.z = z_[u] + l * (z_[t] - z_[u]);
+        }
       }
     }
-    const int nb = static_cast<int>(border_.size());
     if (nb < 3) throw VoronoiTopologyFailure{};
     // The border must be one simple cycle: each plane starts at most one border edge.
+    int* next = bnext_.data();
     bool ok = true;
     for (int e = 0; e < nb; ++e) {
-      int& slot = bnext_[static_cast<std::size_t>(border_[e].a)];
-      if (slot != -1) ok = false;
-      slot = e;
+      ok &= next[bd[e].a] == -1;
+      next[bd[e].a] = e;
     }
     if (ok) {
       int e = 0, count = 0;
       do {
-        e = bnext_[static_cast<std::size_t>(border_[e].b)];
+        e = next[bd[e].b];
         ++count;
       } while (e > 0 && count <= nb);
       ok = (e == 0 && count == nb);
     }
-    for (const Border& b : border_) bnext_[static_cast<std::size_t>(b.a)] = -1;
+    for (int e = 0; e < nb; ++e) next[bd[e].a] = -1;
     if (!ok) throw VoronoiTopologyFailure{};
 
-    // New vertices on the border edges: where the edge crosses the plane, or the kept vertex
-    // itself when it lies on the plane (so coincident vertices are bitwise equal).
-    for (Border& b : border_) {
-      const int u = b.u, t = b.t;
-      if (s_[u] >= -tp) {
-        b.x = x_[u], b.y = y_[u], b.z = z_[u];
-      } else {
-        const double l = s_[u] / (s_[u] - s_[t]);
-        b.x = x_[u] + l * (x_[t] - x_[u]), b.y = y_[u] + l * (y_[t] - y_[u]),
-        b.z = z_[u] + l * (z_[t] - z_[u]);
-      }
-    }
-    for (const int t : conflict_) kill_triangle(t);
-    const double d = std::sqrt(d2);
-    const int P = new_plane(J, 0.5 * d);
+    // Replace the conflict zone by the fan of the border around the new plane.
+    for (int i = 0; i < nc; ++i) kill_triangle(conf[i]);
+    const int P = new_plane(J, 0.5 * std::sqrt(d2));
     reserve_triangles(nt_ + nb);
-    for (const Border& b : border_) new_triangle(b.a, b.b, P, b.x, b.y, b.z);
+    for (int e = 0; e < nb; ++e) new_triangle(bd[e].a, bd[e].b, P, bd[e].x, bd[e].y, bd[e].z);
     if (farthest_left) {
       double r2 = 0.0;
       for (int t = 0; t < nt_; ++t) r2 = std::max(r2, r2_[t]);
@@ -384,9 +389,8 @@ class ConvexPolyhedron {
 
  private:
   struct Border {
-    int a, b;  // directed plane pair of the conflict triangle t
-    int t, u;  // conflict triangle, kept neighbour
-    double x = 0, y = 0, z = 0;
+    int a, b;        // directed plane pair of a conflict triangle
+    double x, y, z;  // the new vertex on that edge
   };
 
   int& adj(int i, int j) { return adj_[static_cast<std::size_t>(i) * stride_ + static_cast<std::size_t>(j)]; }
@@ -462,7 +466,7 @@ class ConvexPolyhedron {
   std::vector<int> adj_;  // adj_[i * stride_ + j]: the triangle holding the directed pair (i, j)
   // scratch
   std::vector<int> conflict_, p2t_;
-  std::vector<Border> border_;
+  std::vector<Border> border_;  // sized ahead, used as raw arrays
   std::vector<Index> faces_;
   double volume_ = 0.0;
 };
@@ -471,20 +475,26 @@ template <int Dim>
 using ConvexCell = std::conditional_t<Dim == 2, ConvexPolygon, ConvexPolyhedron>;
 
 /// Per-thread workspace: builds one cell at a time, reusing all storage.
+///
+/// The bisectors are clipped in the global order of (distance, node id), whatever the source of
+/// the neighbours: a candidate list known to be complete up to some radius is sorted and used
+/// first, then the kd-tree is asked for growing radii, each shell sorted. The sequence of clips,
+/// and so the cell to the last bit, is therefore a function of the node alone.
 template <int Dim>
 class VoronoiWorker {
  public:
   VoronoiWorker(const KdTree<Dim>& tree, const VoronoiOptions& opt) : tree_(tree), opt_(opt) {}
 
-  /// Builds the cell of node `I` in `box` (the caller checked that the node lies in it).
-  /// Throws meld::Error for a coincident pair of nodes.
-  void build(Index I, const Box<Dim>& box) {
+  /// Builds the cell of node `I` in `box` (the caller checked that the node lies in it) from
+  /// `candidates`, which must hold every node closer than `sqrt(rho2)` to `X_I` (more is fine, their
+  /// `dist2` is not used). Throws meld::Error for a coincident pair of nodes.
+  void build(Index I, const Box<Dim>& box, std::span<const Neighbour> candidates, double rho2) {
     const Vec<Dim> x = tree_.point(I);
     const double tc = opt_.coincidence_tolerance * box.diagonal();
     double eps = 0.25 * tc;
     for (int attempt = 0; attempt < 4; ++attempt, eps *= 16.0) {
       try {
-        run(I, x, box, tc, eps);
+        run(I, x, box, tc, eps, candidates, rho2);
         cell_.finish(eps);
         return;
       } catch (const VoronoiTopologyFailure&) {
@@ -494,68 +504,86 @@ class VoronoiWorker {
           " degenerate at the scale of coincidence_tolerance = ", opt_.coincidence_tolerance);
   }
 
+  /// Builds the cell of node `I`, starting from its `batch` nearest nodes.
+  void build(Index I, const Box<Dim>& box) {
+    const int k = std::max(opt_.batch, 1) + 1;
+    tree_.nearest(tree_.point(I), k, own_);
+    const double rho2 = static_cast<int>(own_.size()) < k ? std::numeric_limits<double>::infinity()
+                                                          : own_.back().dist2 * (1.0 - 1e-12);
+    build(I, box, own_, rho2);
+  }
+
   const ConvexCell<Dim>& cell() const { return cell_; }
   double h() const { return std::sqrt(cell_.max_r2()); }
 
  private:
-  void run(Index I, const Vec<Dim>& x, const Box<Dim>& box, double tc, double eps) {
+  void run(Index I, const Vec<Dim>& x, const Box<Dim>& box, double tc, double eps,
+           std::span<const Neighbour> candidates, double rho2) {
     const auto& P = tree_.points();
     cell_.reset(box.lo - x, box.hi - x);
     double R2 = cell_.max_r2();
-    auto clip = [&](const Neighbour& nb) {
-      if (cell_.clip(P.col(nb.index) - x, nb.dist2, nb.index, eps)) R2 = cell_.max_r2();
+    auto by_distance = [](const Neighbour& a, const Neighbour& b) {
+      return a.dist2 < b.dist2 || (a.dist2 == b.dist2 && a.index < b.index);
     };
-    // 1. The nearest `batch`, sorted by the kd-tree.
-    const int k = std::max(opt_.batch, 1) + 1;
-    tree_.nearest(x, k, hits_);
-    for (const Neighbour& nb : hits_)
-      if (nb.index != I && nb.dist2 < tc * tc)
-        raise("voronoi: nodes ", std::min(I, nb.index), " and ", std::max(I, nb.index),
-              " coincide (distance ", std::sqrt(nb.dist2), " < ", tc, ")");
-    double last = 0.0;  // squared distance of the last neighbour clipped
-    ties_.clear();      // the neighbours clipped at distance `last`
-    for (const Neighbour& nb : hits_) {
-      if (nb.index == I) continue;
-      if (nb.dist2 > 4.0 * R2) return;  // security radius reached
-      if (nb.dist2 != last) last = nb.dist2, ties_.clear();
-      ties_.push_back(nb.index);
-      clip(nb);
-    }
-    if (static_cast<int>(hits_.size()) < k) return;  // every node was tried
-    // 2. Rounds of radius queries, each point sorted by (distance, id) before clipping: the
-    // sequence of clips is then the global nearest-first order whatever the radii.
-    double covered2 = last, r2 = std::min(4.0 * R2, kRadiusGrowth2 * last);
-    for (;;) {
-      tree_.radius_query(x, std::sqrt(r2), hits_);
+    // Gathers the nodes with lo2 <= d2 < hi2 (d2 computed here, the same way for every source).
+    auto gather = [&](std::span<const Neighbour> from, double lo2, double hi2) {
       fresh_.clear();
-      for (const Neighbour& nb : hits_)
-        if (nb.dist2 > covered2 || (nb.dist2 == covered2 && nb.index != I &&
-                                    std::find(ties_.begin(), ties_.end(), nb.index) == ties_.end()))
-          fresh_.push_back(nb);
-      std::sort(fresh_.begin(), fresh_.end(), [](const Neighbour& a, const Neighbour& b) {
-        return a.dist2 < b.dist2 || (a.dist2 == b.dist2 && a.index < b.index);
-      });
-      for (const Neighbour& nb : fresh_) {
-        if (nb.dist2 > 4.0 * R2) return;
-        clip(nb);
+      for (const Neighbour& nb : from) {
+        const double d2 = (P.col(nb.index) - x).squaredNorm();
+        if (d2 >= lo2 && d2 < hi2 && nb.index != I) fresh_.push_back({nb.index, d2});
       }
-      // Everything closer than r is done; stop once the security ball lies inside it.
-      if (4.0 * R2 < r2) return;
-      ties_.clear();
-      covered2 = r2;
-      r2 = std::min(4.0 * R2 * (1.0 + 1e-12), kRadiusGrowth2 * r2);
-      if (!(r2 > covered2)) r2 = covered2 * (1.0 + 1e-12) + tc * tc;
+    };
+    // Clips the gathered nodes nearest first; false once the security radius is reached. Sorting
+    // goes in chunks: the nearest few first, then only what is still inside the security ball.
+    auto clip_all = [&]() {
+      auto first = fresh_.begin(), end = fresh_.end();
+      while (first != end) {
+        auto last = end;
+        if (last - first > kChunk) {
+          last = first + kChunk;
+          std::nth_element(first, last - 1, end, by_distance);
+        }
+        std::sort(first, last, by_distance);
+        for (auto it = first; it != last; ++it) {
+          if (it->dist2 > 4.0 * R2) return false;
+          if (cell_.clip(P.col(it->index) - x, it->dist2, it->index, eps)) R2 = cell_.max_r2();
+        }
+        // What lies beyond the security radius now can never cut: drop it.
+        end = std::partition(last, end, [&](const Neighbour& nb) { return nb.dist2 <= 4.0 * R2; });
+        first = last;
+      }
+      return end == fresh_.end();
+    };
+    gather(candidates, 0.0, rho2);
+    if (!fresh_.empty()) {
+      const auto nearest = std::min_element(fresh_.begin(), fresh_.end(), by_distance);
+      if (nearest->dist2 < tc * tc)
+        raise("voronoi: nodes ", std::min(I, nearest->index), " and ", std::max(I, nearest->index),
+              " coincide (distance ", std::sqrt(nearest->dist2), " < ", tc, ")");
+    }
+    if (!clip_all()) return;
+    // Everything closer than sqrt(covered2) is done; grow until the security ball is inside.
+    double covered2 = rho2;
+    while (4.0 * R2 >= covered2) {
+      const double r2 =
+          std::max(std::min(4.0 * R2 * (1.0 + 1e-9), kRadiusGrowth2 * covered2), covered2 * 1.0625);
+      tree_.radius_query(x, std::sqrt(r2), hits_);
+      const double next2 = r2 * (1.0 - 1e-12);  // the query is strict and rounds its own way
+      gather(hits_, covered2, next2);
+      if (!clip_all()) return;
+      covered2 = next2;
     }
   }
 
-  // Each radius round covers at most this factor (squared) beyond the previous one.
+  // Nodes sorted at a time before the security radius is re-applied.
+  static constexpr std::ptrdiff_t kChunk = Dim == 2 ? 12 : 24;
+  // Each radius round reaches at most this factor (squared) beyond the last.
   static constexpr double kRadiusGrowth2 = Dim == 2 ? 4.0 : 2.5;
 
   const KdTree<Dim>& tree_;
   VoronoiOptions opt_;
   ConvexCell<Dim> cell_;
-  std::vector<Neighbour> hits_, fresh_;
-  std::vector<Index> ties_;
+  std::vector<Neighbour> own_, hits_, fresh_;
 };
 
 inline void check_voronoi_options(const VoronoiOptions& opt) {
@@ -573,17 +601,24 @@ void check_voronoi_box(const KdTree<Dim>& tree, Index I, const Box<Dim>& box) {
           box.lo.transpose(), "), (", box.hi.transpose(), ")]");
 }
 
-/// Spatially coherent processing order (Morton order of a grid over the points): neighbouring
-/// cells then hit the same kd-tree leaves and points in cache. Results do not depend on it.
+/// Processing order and groups: nodes sorted along a Morton curve over their bounding box, cut
+/// into groups that are leaves of the implied linear octree (a key range is split at its highest
+/// differing bit until it holds at most `max_group` nodes), so a group is a compact box of nodes.
+/// Neighbouring cells then share kd-tree queries and cache lines. Results do not depend on it.
+struct VoronoiGroups {
+  std::vector<Index> order;  ///< node ids in processing order
+  std::vector<Index> begin;  ///< group g is order[begin[g] .. begin[g+1])
+};
+
 template <int Dim>
-std::vector<Index> voronoi_order(const PointMatrix<Dim>& P) {
+VoronoiGroups voronoi_groups(const PointMatrix<Dim>& P, Index max_group) {
   const Index n = P.cols();
-  std::vector<Index> order(static_cast<std::size_t>(n));
-  std::iota(order.begin(), order.end(), Index{0});
-  if (n < 4096) return order;
+  VoronoiGroups g;
+  g.begin.push_back(0);
+  if (n == 0) return g;
   const Vec<Dim> lo = P.rowwise().minCoeff(), hi = P.rowwise().maxCoeff();
-  constexpr int bits = Dim == 2 ? 16 : 10;
-  const Vec<Dim> scale = (double(1 << bits) - 1.0) * (hi - lo).cwiseMax(1e-300).cwiseInverse();
+  constexpr int bits = Dim == 2 ? 31 : 21;
+  const Vec<Dim> scale = (std::ldexp(1.0, bits) - 1.0) * (hi - lo).cwiseMax(1e-300).cwiseInverse();
   std::vector<std::pair<std::uint64_t, Index>> keys(static_cast<std::size_t>(n));
   for (Index i = 0; i < n; ++i) {
     std::uint64_t c[Dim], key = 0;
@@ -593,9 +628,41 @@ std::vector<Index> voronoi_order(const PointMatrix<Dim>& P) {
     keys[static_cast<std::size_t>(i)] = {key, i};
   }
   std::sort(keys.begin(), keys.end());
-  for (Index i = 0; i < n; ++i) order[static_cast<std::size_t>(i)] = keys[static_cast<std::size_t>(i)].second;
-  return order;
+  g.order.resize(static_cast<std::size_t>(n));
+  for (Index i = 0; i < n; ++i)
+    g.order[static_cast<std::size_t>(i)] = keys[static_cast<std::size_t>(i)].second;
+  // Octree leaves, left to right (an explicit stack of key ranges).
+  std::vector<std::pair<Index, Index>> stack = {{0, n}};
+  while (!stack.empty()) {
+    const auto [b, e] = stack.back();
+    stack.pop_back();
+    const std::uint64_t diff =
+        keys[static_cast<std::size_t>(b)].first ^ keys[static_cast<std::size_t>(e - 1)].first;
+    if (e - b <= max_group || diff == 0) {
+      g.begin.push_back(e);
+      continue;
+    }
+    int bit = 63;
+    while (!((diff >> bit) & 1u)) --bit;
+    const auto mid = std::partition_point(keys.begin() + b, keys.begin() + e,
+                                          [bit](const auto& k) { return !((k.first >> bit) & 1u); });
+    const Index m = static_cast<Index>(mid - keys.begin());
+    stack.push_back({m, e});
+    stack.push_back({b, m});
+  }
+  return g;
 }
+
+/// Largest group of nodes sharing one kd-tree query.
+template <int Dim>
+inline constexpr Index kGroupSize = 16;
+/// Local spacing probe of a group: distance to its k-th nearest node from the group centre.
+template <int Dim>
+inline constexpr int kGroupScaleK = Dim == 2 ? 12 : 16;
+/// Query reach past the group's farthest member, in units of that probe distance. Tuned on random
+/// clouds for the fewest instructions per cell (the few cells it does not cover run own rounds).
+template <int Dim>
+inline constexpr double kGroupReach = Dim == 2 ? 1.1 : 1.2;
 
 /// The whole diagram; `box_of(I)` gives node I's box.
 template <int Dim, class BoxOf>
@@ -607,7 +674,8 @@ VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const Vo
   out.h.resize(n);
   out.volume.resize(n);
   if (opt.keep_vertices) out.vertices.resize(static_cast<std::size_t>(n));
-  const std::vector<Index> order = n > 0 ? voronoi_order(tree.points()) : std::vector<Index>{};
+  const VoronoiGroups groups = n > 0 ? voronoi_groups(tree.points(), kGroupSize<Dim>) : VoronoiGroups{};
+  const std::vector<Index>& order = groups.order;
 
   int n_threads = 1;
 #if defined(MELD_HAVE_OPENMP)
@@ -620,6 +688,9 @@ VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const Vo
   std::vector<std::exception_ptr> errors(static_cast<std::size_t>(n_threads));
   std::vector<Index> error_node(static_cast<std::size_t>(n_threads), n);
 
+  // One kd-tree query per group: a ball around the group reaching kGroupReach probe distances
+  // past its farthest member, from which each member takes the ball it is sure to be complete in.
+  const Index n_groups = static_cast<Index>(groups.begin.size()) - 1;
 #if defined(MELD_HAVE_OPENMP)
 #pragma omp parallel num_threads(n_threads)
 #endif
@@ -629,30 +700,50 @@ VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const Vo
     t = omp_get_thread_num();
 #endif
     VoronoiWorker<Dim> worker(tree, opt);
+    std::vector<Neighbour> near, shared;
     auto& buf = buffers[static_cast<std::size_t>(t)];
 #if defined(MELD_HAVE_OPENMP)
-#pragma omp for schedule(dynamic, 64)
+#pragma omp for schedule(dynamic, 8)
 #endif
-    for (Index q = 0; q < n; ++q) {
-      const Index I = order[static_cast<std::size_t>(q)];
-      try {
-        worker.build(I, box_of(I));
-        const auto& cell = worker.cell();
-        out.h[I] = worker.h();
-        out.volume[I] = cell.volume();
-        if (opt.neighbours) {
-          const auto b = buf.size();
-          cell.neighbours(buf);
-          std::sort(buf.begin() + static_cast<std::ptrdiff_t>(b), buf.end());
-          owner[static_cast<std::size_t>(I)] = t;
-          start[static_cast<std::size_t>(I)] = static_cast<Index>(b);
-          count[static_cast<std::size_t>(I)] = static_cast<Index>(buf.size() - b);
-        }
-        if (opt.keep_vertices) cell.vertices(out.vertices[static_cast<std::size_t>(I)], tree.point(I));
-      } catch (...) {  // keep the lowest failing node of this thread
-        if (I < error_node[static_cast<std::size_t>(t)]) {
-          errors[static_cast<std::size_t>(t)] = std::current_exception();
-          error_node[static_cast<std::size_t>(t)] = I;
+    for (Index g = 0; g < n_groups; ++g) {
+      const Index b = groups.begin[static_cast<std::size_t>(g)],
+                  e = groups.begin[static_cast<std::size_t>(g) + 1];
+      Vec<Dim> c = Vec<Dim>::Zero();
+      for (Index q = b; q < e; ++q) c += tree.point(order[static_cast<std::size_t>(q)]);
+      c /= static_cast<double>(e - b);
+      double spread = 0.0;
+      for (Index q = b; q < e; ++q)
+        spread = std::max(spread, (tree.point(order[static_cast<std::size_t>(q)]) - c).norm());
+      tree.nearest(c, kGroupScaleK<Dim>, near);
+      const bool all = static_cast<int>(near.size()) < kGroupScaleK<Dim>;
+      const double reach = all ? std::numeric_limits<double>::infinity()
+                               : spread + kGroupReach<Dim> * std::sqrt(near.back().dist2);
+      if (all)
+        shared = near;
+      else
+        tree.radius_query(c, reach, shared);
+      for (Index q = b; q < e; ++q) {
+        const Index I = order[static_cast<std::size_t>(q)];
+        try {
+          const double rho = (reach - (tree.point(I) - c).norm()) * (1.0 - 1e-9);
+          worker.build(I, box_of(I), shared, all ? reach : rho * rho);
+          const auto& cell = worker.cell();
+          out.h[I] = worker.h();
+          out.volume[I] = cell.volume();
+          if (opt.neighbours) {
+            const auto bb = buf.size();
+            cell.neighbours(buf);
+            std::sort(buf.begin() + static_cast<std::ptrdiff_t>(bb), buf.end());
+            owner[static_cast<std::size_t>(I)] = t;
+            start[static_cast<std::size_t>(I)] = static_cast<Index>(bb);
+            count[static_cast<std::size_t>(I)] = static_cast<Index>(buf.size() - bb);
+          }
+          if (opt.keep_vertices) cell.vertices(out.vertices[static_cast<std::size_t>(I)], tree.point(I));
+        } catch (...) {  // keep the lowest failing node of this thread
+          if (I < error_node[static_cast<std::size_t>(t)]) {
+            errors[static_cast<std::size_t>(t)] = std::current_exception();
+            error_node[static_cast<std::size_t>(t)] = I;
+          }
         }
       }
     }
