@@ -53,9 +53,12 @@ struct NewtonParams {
 struct NewtonReport {
   bool converged = false;
   int iterations = 0;
-  std::vector<double> residuals;  ///< relative residual norm after each iteration
-  std::vector<double> energies;   ///< |du . r| relative to the first iteration
-  std::string failure;            ///< why it failed, empty if converged
+  std::vector<double> residuals;      ///< relative residual norm after each iteration
+  std::vector<double> energies;       ///< |du . r| relative to the first iteration
+  std::vector<double> step_lengths;   ///< line-search factor s of the correction that led to each
+                                      ///< residual (1: the full Newton step)
+  std::vector<Index> plastic_points;  ///< integration points in plastic flow after each iteration
+  std::string failure;                ///< why it failed, empty if converged
 };
 
 /// One load step, possibly in several sub-steps after cut-backs.
@@ -123,17 +126,19 @@ class StaticSolver {
     return r;
   }
 
-  /// Advance the load factor to `lambda_target`, cutting the increment back by bisection when
-  /// Newton fails. Raises meld::Error (naming `step`) when it still fails after max_cutbacks
-  /// bisections; the state is then the last converged one.
+  /// Advance the load factor to `lambda_target` (up or down: unloading is a step like any other),
+  /// cutting the increment back by bisection when Newton fails. Raises meld::Error (naming `step`)
+  /// when it still fails after max_cutbacks bisections; the state is then the last converged one.
   StepReport advance(double lambda_target, int step) {
     StepReport rep;
     rep.lambda_begin = lambda_;
     rep.lambda_end = lambda_target;
     double dl = lambda_target - lambda_;
+    const double dir = dl < 0.0 ? -1.0 : 1.0;
     int depth = 0;
-    while (lambda_ < lambda_target - 1e-14 * std::abs(lambda_target)) {
-      const double to = std::min(lambda_ + dl, lambda_target);
+    while (dir * (lambda_target - lambda_) > 1e-14 * std::abs(lambda_target)) {
+      const double to =
+          dir > 0.0 ? std::min(lambda_ + dl, lambda_target) : std::max(lambda_ + dl, lambda_target);
       NewtonReport nr = newton(to);
       rep.iterations += nr.iterations;
       if (nr.converged) {
@@ -174,6 +179,9 @@ class StaticSolver {
     Eigen::VectorXd u_base, step = Eigen::VectorXd::Zero(dofs_.num_dofs());  // u = u_base + s * step
     const Index neq = dofs_.num_equations();
     double e0 = 0.0, g0 = 0.0, s = 1.0;
+    // Line-search bracket of the current correction: the smallest step length at which a material
+    // point failed, and the last one at which none did (0: none yet).
+    double s_fail = 2.0, s_ok = 0.0;
     int searches = 0;
     for (int it = 0; it <= params_.max_iterations; ++it) {
       const bool predictor = it == 0;
@@ -188,10 +196,16 @@ class StaticSolver {
           for (Index d = 0; d < dofs_.num_dofs(); ++d)
             if (dofs_.eq(d) >= 0) g -= step[d] * f_int_[d];
         const bool failed = !a.ok() || !std::isfinite(g);
+        if (failed)
+          s_fail = std::min(s_fail, s);
+        else
+          s_ok = s;
         if (failed || std::abs(g) > params_.line_search_ratio * std::abs(g0)) {
           double s_new = failed ? 0.5 * s : s * g0 / (g0 - g);  // secant on G(s), G(0) = g0
           if (!std::isfinite(s_new) || s_new < 0.1 * s || s_new > 1.0)
             s_new = failed ? 0.5 * s : std::clamp(s_new, 0.1 * s, 1.0);
+          // Never return to a step length known to fail: bisect towards it instead.
+          if (s_new >= s_fail) s_new = 0.5 * (s + s_fail);
           if (failed || std::abs(s_new - s) > 0.05 * s) {
             s = s_new;
             u_ = u_base + s * step;
@@ -200,6 +214,12 @@ class StaticSolver {
             continue;
           }
         }
+      } else if (!predictor && !a.ok() && s_ok > 0.0 && s != s_ok) {
+        // Out of trials on a failing step length: fall back to the last one that worked.
+        s = s_ok;
+        u_ = u_base + s * step;
+        --it;
+        continue;
       }
       if (!a.ok()) {
         r.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
@@ -216,6 +236,8 @@ class StaticSolver {
       if (!predictor) {
         const double rel = free_norm / std::max(ref, 1e-300);
         r.residuals.push_back(rel);
+        r.step_lengths.push_back(s);
+        r.plastic_points.push_back(a.plastic_points);
         if (!std::isfinite(rel)) {
           r.failure = "the residual is not finite";
           return r;
@@ -255,6 +277,8 @@ class StaticSolver {
       dofs_.add_free(du, step);
       g0 = du.dot(rhs);
       s = 1.0;
+      s_fail = 2.0;
+      s_ok = 0.0;
       searches = 0;
       u_ += step;
     }
