@@ -185,16 +185,21 @@ struct PlateWithHoleGeometry {
   double radius = 0.5;     ///< hole radius, hole axis z through the origin
 };
 
-/// Quarter plate with a hole in 2D: three mapped blocks, graded towards the hole. Refinement level 0
-/// has 10 cells around the hole, 6 radially and 4 in the straight part (101 nodes); each level
-/// doubles every division, and the graded coordinates of a level contain those of the coarser one.
-/// Face / node sets: `symmetry_x` (x = 0), `symmetry_y` (y = 0), `free_x` (x = width), `load`
-/// (y = length), `hole`.
-inline Mesh<2> plate_with_hole_mesh_2d(int refine = 0, const PlateWithHoleGeometry& g = {}) {
-  if (refine < 0 || refine > 6) raise("plate_with_hole_mesh: refinement level must be 0..6, got ", refine);
+/// Divisions of the plate-with-hole mesh as multiples of the level-0 mesh, for meshes between the
+/// refinement levels (e.g. `{3, 4}`: 3905 nodes in 3D, about 11,700 DOFs).
+struct PlateWithHoleDivisions {
+  int in_plane = 1;  ///< multiplies the divisions around the hole (5 + 5), radially (6) and along y (4)
+  int layers = 2;    ///< element layers through the half thickness (3D only)
+};
+
+/// Quarter plate with a hole in 2D with the given divisions (meld::PlateWithHoleDivisions; `layers`
+/// is ignored). Face / node sets as in the refinement-level overload.
+inline Mesh<2> plate_with_hole_mesh_2d(const PlateWithHoleDivisions& d, const PlateWithHoleGeometry& g = {}) {
+  if (d.in_plane < 1 || d.in_plane > 64)
+    raise("plate_with_hole_mesh: in-plane division factor must be 1..64, got ", d.in_plane);
   if (!(g.radius > 0.0 && g.radius < g.width && g.width < g.length))
     raise("plate_with_hole_mesh: need 0 < radius < width < length");
-  const int f = 1 << refine;
+  const int f = d.in_plane;
   const int nc = 5 * f, nr = 6 * f, ny = 4 * f;
   // Radial grading: sizes grow by 1.25 per element at level 0; the same exponential map at every
   // level, so refined meshes nest.
@@ -239,11 +244,21 @@ inline Mesh<2> plate_with_hole_mesh_2d(int refine = 0, const PlateWithHoleGeomet
   return m;
 }
 
-/// One eighth of the plate with a hole in 3D (DESIGN 10.1): the 2D quarter plate extruded through
-/// the half thickness in 2 * 2^refine layers. Level 0: 303 nodes, 160 hexahedra. Face / node sets of
-/// the 2D mesh plus `symmetry_z` (z = 0) and `top_z` (z = thickness).
-inline Mesh<3> plate_with_hole_mesh(int refine = 0, const PlateWithHoleGeometry& g = {}) {
-  auto m = extrude(plate_with_hole_mesh_2d(refine, g), graded_coordinates(0.0, g.thickness, 2 << refine));
+/// Quarter plate with a hole in 2D: three mapped blocks, graded towards the hole. Refinement level 0
+/// has 10 cells around the hole, 6 radially and 4 in the straight part (101 nodes); each level
+/// doubles every division, and the graded coordinates of a level contain those of the coarser one.
+/// Face / node sets: `symmetry_x` (x = 0), `symmetry_y` (y = 0), `free_x` (x = width), `load`
+/// (y = length), `hole`.
+inline Mesh<2> plate_with_hole_mesh_2d(int refine = 0, const PlateWithHoleGeometry& g = {}) {
+  if (refine < 0 || refine > 6) raise("plate_with_hole_mesh: refinement level must be 0..6, got ", refine);
+  return plate_with_hole_mesh_2d(PlateWithHoleDivisions{.in_plane = 1 << refine}, g);
+}
+
+/// One eighth of the plate with a hole in 3D with the given divisions (meld::PlateWithHoleDivisions).
+/// Face / node sets as in the refinement-level overload.
+inline Mesh<3> plate_with_hole_mesh(const PlateWithHoleDivisions& d, const PlateWithHoleGeometry& g = {}) {
+  if (d.layers < 1 || d.layers > 256) raise("plate_with_hole_mesh: layers must be 1..256, got ", d.layers);
+  auto m = extrude(plate_with_hole_mesh_2d(d, g), graded_coordinates(0.0, g.thickness, d.layers));
   auto rename = [&](const std::string& from, const std::string& to) {
     m.face_sets[to] = std::move(m.face_sets[from]);
     m.face_sets.erase(from);
@@ -252,6 +267,50 @@ inline Mesh<3> plate_with_hole_mesh(int refine = 0, const PlateWithHoleGeometry&
   };
   rename("zmin", "symmetry_z");
   rename("zmax", "top_z");
+  return m;
+}
+
+/// One eighth of the plate with a hole in 3D (DESIGN 10.1): the 2D quarter plate extruded through
+/// the half thickness in 2 * 2^refine layers. Level 0: 303 nodes, 160 hexahedra. Face / node sets of
+/// the 2D mesh plus `symmetry_z` (z = 0) and `top_z` (z = thickness).
+inline Mesh<3> plate_with_hole_mesh(int refine = 0, const PlateWithHoleGeometry& g = {}) {
+  if (refine < 0 || refine > 6) raise("plate_with_hole_mesh: refinement level must be 0..6, got ", refine);
+  return plate_with_hole_mesh(PlateWithHoleDivisions{.in_plane = 1 << refine, .layers = 2 << refine}, g);
+}
+
+/// Annular sector `a <= r <= b`, `0 <= theta <= angle` in 2D: a mapped mesh with `n_theta` equal
+/// angular divisions and `n_r` radial divisions whose sizes grow geometrically outwards, last /
+/// first = `radial_ratio` (the thick-walled cylinder). Nodes lie on the circles, so the boundary is
+/// polygonal between them. Face / node sets: `inner` (r = a), `outer` (r = b), `theta_min` (the
+/// radial edge on the x axis) and `theta_max` (the radial edge at `angle`); for `angle = pi / 2` the
+/// latter two are also named `symmetry_y` (y = 0) and `symmetry_x` (x = 0).
+inline Mesh<2> ring_sector_mesh_2d(double a, double b, int n_r, int n_theta,
+                                   double angle = std::numbers::pi / 2, double radial_ratio = 1.0) {
+  if (!(a > 0.0 && b > a)) raise("ring_sector_mesh_2d: need 0 < a < b, got a = ", a, ", b = ", b);
+  if (n_r < 1 || n_theta < 1) raise("ring_sector_mesh_2d: need at least one division in r and theta");
+  if (!(angle > 0.0 && angle < 2.0 * std::numbers::pi))
+    raise("ring_sector_mesh_2d: the angle must lie in (0, 2 pi), got ", angle);
+  Mesh<2> m;
+  detail::add_mapped_block(
+      m, [&](double r, double t) -> Vec<2> { return r * Vec<2>(std::cos(t * angle), std::sin(t * angle)); },
+      graded_coordinates(a, b, n_r, radial_ratio), detail::uniform(n_theta));
+  const auto boundary = boundary_faces(m);
+  const double tol = 1e-9 * b;
+  const Vec<2> end(std::cos(angle), std::sin(angle));
+  auto on_radial_line = [&](const Vec<2>& X, const Vec<2>& dir) {
+    return std::abs(dir[0] * X[1] - dir[1] * X[0]) <= tol && X.dot(dir) > 0.0;
+  };
+  add_boundary_set<2>(m, "inner", boundary, [&](const Vec<2>& X) { return std::abs(X.norm() - a) <= tol; });
+  add_boundary_set<2>(m, "outer", boundary, [&](const Vec<2>& X) { return std::abs(X.norm() - b) <= tol; });
+  add_boundary_set<2>(m, "theta_min", boundary,
+                      [&](const Vec<2>& X) { return on_radial_line(X, Vec<2>(1.0, 0.0)); });
+  add_boundary_set<2>(m, "theta_max", boundary, [&](const Vec<2>& X) { return on_radial_line(X, end); });
+  if (std::abs(angle - std::numbers::pi / 2) <= 1e-12) {
+    m.face_sets["symmetry_y"] = m.face_sets["theta_min"];
+    m.node_sets["symmetry_y"] = m.node_sets["theta_min"];
+    m.face_sets["symmetry_x"] = m.face_sets["theta_max"];
+    m.node_sets["symmetry_x"] = m.node_sets["theta_max"];
+  }
   return m;
 }
 
