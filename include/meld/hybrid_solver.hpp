@@ -17,6 +17,8 @@
 #include <meld/solve/linear_solvers.hpp>
 #include <meld/solve/static_solver.hpp>
 
+#include <Eigen/Geometry>
+
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -179,6 +181,76 @@ class HybridSolver {
     return *engine_;
   }
 
+  /// Displacement at the reference position `x`: FE interpolation in an FE element, the EFG
+  /// approximation `sum_a N_a(x) u_a` in the EFG zone (where nodal values are parameters, not
+  /// values). Raises meld::Error if `x` lies in no cell or the EFG evaluation fails.
+  Vec<Dim> displacement_at(const Vec<Dim>& x) const {
+    ensure_engine();
+    const auto [cell, xi] = locate(x);
+    if (cell < 0) raise("displacement_at: point (", x.transpose(), ") lies outside the mesh");
+    const auto& u = engine_->displacement();
+    if (zones_[static_cast<std::size_t>(cell)] == Zone::fe) {
+      Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
+      Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
+      reference_shape<Dim>(xi, N, dN);
+      Vec<Dim> r = Vec<Dim>::Zero();
+      for (int a = 0; a < corners_per_cell<Dim>; ++a)
+        r += N[a] * u.template segment<Dim>(
+                        mesh_.cells[static_cast<std::size_t>(cell)][static_cast<std::size_t>(a)] * Dim);
+      return r;
+    }
+    return efg_value(x, u);
+  }
+
+  /// Displacement at every node (`Dim x n`): the nodal value at nodes of FE elements, the EFG
+  /// approximation at nodes that belong to EFG cells only.
+  PointMatrix<Dim> nodal_displacements() const {
+    ensure_engine();
+    const auto& u = engine_->displacement();
+    PointMatrix<Dim> out(Dim, num_nodes());
+    std::vector<char> on_fe(static_cast<std::size_t>(num_nodes()), 0);
+    for (Index c = 0; c < mesh_.num_cells(); ++c)
+      if (zones_[static_cast<std::size_t>(c)] == Zone::fe)
+        for (Index I : mesh_.cells[static_cast<std::size_t>(c)]) on_fe[static_cast<std::size_t>(I)] = 1;
+    for (Index I = 0; I < num_nodes(); ++I)
+      out.col(I) = (on_fe[static_cast<std::size_t>(I)] || !efg_->contains_node(I))
+                       ? Vec<Dim>(u.template segment<Dim>(I * Dim))
+                       : efg_value(mesh_.nodes.col(I), u);
+    return out;
+  }
+
+  /// The cell containing reference position `x` and the reference coordinates there, or -1.
+  std::pair<Index, Vec<Dim>> locate(const Vec<Dim>& x) const {
+    if (centroid_tree_.empty()) {
+      PointMatrix<Dim> C(Dim, mesh_.num_cells());
+      for (Index c = 0; c < mesh_.num_cells(); ++c) C.col(c) = mesh_.centroid(c);
+      centroid_tree_.build(std::move(C));
+    }
+    std::vector<Neighbour> near;
+    centroid_tree_.nearest(x, static_cast<int>(std::min<Index>(16, mesh_.num_cells())), near);
+    for (const auto& h : near) {
+      const auto Xe = mesh_.cell_coordinates(h.index);
+      Vec<Dim> xi = Vec<Dim>::Zero();
+      Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
+      Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
+      bool ok = false;
+      for (int it = 0; it < 30; ++it) {  // Newton on the isoparametric map
+        reference_shape<Dim>(xi, N, dN);
+        const Vec<Dim> r = Xe * N - x;
+        const Mat<Dim> J = Xe * dN.transpose();
+        const Vec<Dim> dxi = J.partialPivLu().solve(r);
+        xi -= dxi;
+        if (!xi.allFinite() || xi.cwiseAbs().maxCoeff() > 10.0) break;
+        if (dxi.norm() < 1e-13) {
+          ok = true;
+          break;
+        }
+      }
+      if (ok && xi.cwiseAbs().maxCoeff() <= 1.0 + 1e-9) return {h.index, xi};
+    }
+    return {-1, Vec<Dim>::Zero()};
+  }
+
   /// Effective plastic strain, von Mises stress and Kirchhoff stress at every integration point.
   PointFields point_fields() const {
     ensure_engine();
@@ -209,8 +281,7 @@ class HybridSolver {
     const auto pf = point_fields();
     const Index nn = num_nodes(), nc = mesh_.num_cells();
     Eigen::MatrixXd disp = Eigen::MatrixXd::Zero(3, nn);
-    const auto& u = displacement();
-    for (Index i = 0; i < nn; ++i) disp.col(i).head<Dim>() = u.template segment<Dim>(i * Dim);
+    disp.topRows<Dim>() = nodal_displacements();
     Eigen::MatrixXd node_ep = Eigen::MatrixXd::Zero(1, nn), node_vm = node_ep, node_w = node_ep;
     Eigen::MatrixXd cell_ep = Eigen::MatrixXd::Zero(1, nc), cell_vm = cell_ep, cell_w = cell_ep;
     for (Index q = 0; q < points_.size(); ++q) {
@@ -244,6 +315,20 @@ class HybridSolver {
   }
 
  private:
+  Vec<Dim> efg_value(const Vec<Dim>& x, const Eigen::VectorXd& u) const {
+    Support<Dim> s;
+    ShapeValues<Dim> v;
+    efg_->query(x, s);
+    const auto st = family_.evaluate_values(x, s.X(), s.d(), v);
+    if (st != ShapeStatus::converged)
+      raise("EFG approximation at (", x.transpose(), "): shape-function status ", to_string(st), " with ",
+            s.n, " support nodes");
+    Vec<Dim> r = Vec<Dim>::Zero();
+    for (int a = 0; a < s.n; ++a)
+      r += v.N()[a] * u.template segment<Dim>(s.nodes[static_cast<std::size_t>(a)] * Dim);
+    return r;
+  }
+
   void add_bc(Dirichlet<Dim> bc) {
     if (bc.component < 0 || bc.component >= Dim)
       raise("boundary condition on '", bc.name, "': component ", bc.component, " does not exist in ", Dim,
@@ -267,16 +352,20 @@ class HybridSolver {
     add_fe_points<Dim>(mesh_, fe, params_.fe.gauss_order, points_, params_.fe.fbar ? &centres_ : nullptr);
     efg_ = std::make_unique<EfgZone<Dim>>(mesh_, efg, params_.efg.dmax);
     if (!efg_->empty()) {
-      add_efg_points<Dim>(mesh_, *efg_, family_, params_.efg.gauss_order, points_);
-      if (params_.efg.vci) {
-        if (Solver::symmetric_only)
-          raise(
-              "variationally consistent integration makes the EFG tangent unsymmetric: use an LU-type solver "
-              "(e.g. meld::SparseLU, --solver lu) or set params.efg.vci = false, not '",
-              Solver::name, "'");
-        std::vector<char> is_efg(zones_.size());
-        for (std::size_t c = 0; c < zones_.size(); ++c) is_efg[c] = zones_[c] == Zone::efg;
-        apply_vci<Dim>(mesh_, is_efg, *efg_, family_, params_.efg.gauss_order, points_);
+      if (params_.efg.vci && Solver::symmetric_only)
+        raise(
+            "variationally consistent integration makes the EFG tangent unsymmetric: use an LU-type solver "
+            "(e.g. meld::SparseLU, --solver lu) or set params.efg.vci = false, not '",
+            Solver::name, "'");
+      std::vector<char> is_efg(zones_.size());
+      for (std::size_t c = 0; c < zones_.size(); ++c) is_efg[c] = zones_[c] == Zone::efg;
+      const PointTable<Dim> fe_only = points_;
+      for (int round = 0;; ++round) {
+        points_ = fe_only;
+        add_efg_points<Dim>(mesh_, *efg_, family_, params_.efg.gauss_order, points_);
+        if (!params_.efg.vci) break;
+        // Boundary points of thin cells may widen supports; then the EFG points are rebuilt.
+        if (apply_vci<Dim>(mesh_, is_efg, *efg_, family_, params_.efg.gauss_order, points_, round < 4)) break;
       }
     }
     points_.shrink();
@@ -307,7 +396,18 @@ class HybridSolver {
           centre +=
               mesh_.nodes.col(mesh_.cells[static_cast<std::size_t>(cf.cell)][static_cast<std::size_t>(a)]);
         centre /= static_cast<double>(fc.size());
-        const Vec<Dim> n = (centre - mesh_.centroid(cf.cell)).normalized();
+        // Outward normal: the corners of a face run counter-clockwise seen from outside.
+        Vec<Dim> n;
+        const auto X = [&](int a) {
+          return mesh_.nodes.col(mesh_.cells[static_cast<std::size_t>(cf.cell)]
+                                            [static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])]);
+        };
+        if constexpr (Dim == 2) {
+          const Vec<2> t = X(1) - X(0);
+          n = Vec<2>(t[1], -t[0]).normalized();
+        } else {
+          n = Vec<3>(X(2) - X(0)).cross(Vec<3>(X(3) - X(1))).normalized();
+        }
         efg_->query(centre, s);
         double h = 0.0;
         for (int a = 0; a < s.n; ++a) h = std::max(h, s.d()[a]);
@@ -337,6 +437,7 @@ class HybridSolver {
   PointTable<Dim> points_, centres_;
   std::unique_ptr<EfgZone<Dim>> efg_;
   std::vector<std::string> warnings_;
+  mutable KdTree<Dim> centroid_tree_;
   std::unique_ptr<Engine> engine_;
 };
 

@@ -79,7 +79,8 @@ class EfgZone {
     VoronoiOptions vo;
     vo.neighbours = false;
     voronoi_ = voronoi<Dim>(tree_, std::span<const Box<Dim>>(boxes), vo);
-    search_ = SupportSearch<Dim>(tree_, dmax_ * voronoi_.h);
+    Eigen::VectorXd d = dmax_ * voronoi_.h;
+    search_ = SupportSearch<Dim>(tree_, std::move(d));
   }
 
   bool empty() const { return cells_.empty(); }
@@ -94,6 +95,24 @@ class EfgZone {
   /// Nodal spacing `h_I` (local numbering).
   const Eigen::VectorXd& spacing() const { return voronoi_.h; }
   double dmax() const { return dmax_; }
+  /// Number of nodes whose radius was raised above `dmax h_I` (see widen_to_reach).
+  Index enlarged_supports() const { return enlarged_; }
+
+  /// On strongly anisotropic or graded cells `dmax h_I` may not reach across a node's own cell, and
+  /// a Gauss point `x` of cell `c` then lies outside the convex hull of its support. Raise the
+  /// radius of every corner of `c` to at least `factor |x - X_I|` so the point sees its whole cell.
+  void widen_to_reach(const Mesh<Dim>& mesh, Index c, const Vec<Dim>& x, double factor = 1.2) {
+    Eigen::VectorXd d = search_.radii();
+    for (Index I : mesh.cells[static_cast<std::size_t>(c)]) {
+      const Index a = local(I);
+      const double need = factor * (x - mesh.nodes.col(I)).norm();
+      if (a >= 0 && need > d[a]) {
+        if (d[a] <= dmax_ * voronoi_.h[a] * (1 + 1e-12)) ++enlarged_;
+        d[a] = need;
+      }
+    }
+    search_.set_radii(std::move(d));
+  }
 
   /// The support of `x` with global node ids in `s.nodes` (positions and radii gathered).
   void query(const Vec<Dim>& x, Support<Dim>& s) const {
@@ -104,6 +123,7 @@ class EfgZone {
  private:
   std::vector<Index> cells_, nodes_, local_;
   double dmax_ = 1.5;
+  Index enlarged_ = 0;
   KdTree<Dim> tree_;
   VoronoiDiagram<Dim> voronoi_;
   SupportSearch<Dim> search_;
@@ -114,8 +134,8 @@ class EfgZone {
 /// the zone's order. Raises meld::Error naming the cell and the point's position when an
 /// evaluation does not converge (never uses an invalid point).
 template <int Dim, ShapeFunctionFamily Family>
-void add_efg_points(const Mesh<Dim>& mesh, const EfgZone<Dim>& zone, const Family& family, int order,
-                    PointTable<Dim>& table) {
+void add_efg_points(const Mesh<Dim>& mesh, EfgZone<Dim>& zone, const Family& family, int order,
+                    PointTable<Dim>& table, int widen_rounds = 8) {
   const auto& cells = zone.cells();
   const TensorGauss<Dim> rule(order);
   const auto nq = static_cast<std::size_t>(rule.size());
@@ -130,38 +150,53 @@ void add_efg_points(const Mesh<Dim>& mesh, const EfgZone<Dim>& zone, const Famil
   };
   std::vector<Failure> failures(cells.size());
   const auto n_cells = static_cast<std::int64_t>(cells.size());
+  for (int round = 0;; ++round) {
+    std::fill(failures.begin(), failures.end(), Failure{});
+    for (auto& part : parts) part = PointTable<Dim>{};
 #if defined(MELD_HAVE_OPENMP)
 #pragma omp parallel
 #endif
-  {
-    Support<Dim> s;
-    ShapeValues<Dim> v;
-    Eigen::Matrix<double, corners_per_cell<Dim>, 1> Nc;
-    Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dNc;
+    {
+      Support<Dim> s;
+      ShapeValues<Dim> v;
+      Eigen::Matrix<double, corners_per_cell<Dim>, 1> Nc;
+      Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dNc;
 #if defined(MELD_HAVE_OPENMP)
 #pragma omp for schedule(dynamic, 4)
 #endif
-    for (std::int64_t k = 0; k < n_cells; ++k) {
-      const Index c = cells[static_cast<std::size_t>(k)];
-      const auto Xe = mesh.cell_coordinates(c);
-      auto& part = parts[static_cast<std::size_t>(k)];
-      for (std::size_t q = 0; q < nq; ++q) {
-        const double detJ = cell_shape_gradients<Dim>(Xe, rule.points[q], Nc, dNc);
-        const Vec<Dim> x = Xe * Nc;
-        if (!(detJ > 0.0)) {
-          failures[static_cast<std::size_t>(k)] = {c,   static_cast<Index>(q), x, ShapeStatus::singular, 0,
-                                                   detJ};
-          break;
+      for (std::int64_t k = 0; k < n_cells; ++k) {
+        const Index c = cells[static_cast<std::size_t>(k)];
+        const auto Xe = mesh.cell_coordinates(c);
+        auto& part = parts[static_cast<std::size_t>(k)];
+        for (std::size_t q = 0; q < nq; ++q) {
+          const double detJ = cell_shape_gradients<Dim>(Xe, rule.points[q], Nc, dNc);
+          const Vec<Dim> x = Xe * Nc;
+          if (!(detJ > 0.0)) {
+            failures[static_cast<std::size_t>(k)] = {c,   static_cast<Index>(q), x, ShapeStatus::singular, 0,
+                                                     detJ};
+            break;
+          }
+          zone.query(x, s);
+          const auto st = family.evaluate(x, s.X(), s.d(), v);
+          if (st != ShapeStatus::converged) {
+            failures[static_cast<std::size_t>(k)] = {c, static_cast<Index>(q), x, st, s.n, detJ};
+            break;
+          }
+          part.add(rule.weights[q] * detJ, x, c, s.nodes, v.N(), v.dN());
         }
-        zone.query(x, s);
-        const auto st = family.evaluate(x, s.X(), s.d(), v);
-        if (st != ShapeStatus::converged) {
-          failures[static_cast<std::size_t>(k)] = {c, static_cast<Index>(q), x, st, s.n, detJ};
-          break;
-        }
-        part.add(rule.weights[q] * detJ, x, c, s.nodes, v.N(), v.dN());
       }
     }
+    // Points outside the hull of their support: widen the supports of their cells' corners and redo.
+    bool retry = false;
+    if (round < widen_rounds)
+      for (const auto& f : failures)
+        if (f.cell >= 0 && f.detJ > 0.0 &&
+            (f.status == ShapeStatus::outside_hull || f.status == ShapeStatus::too_few_nodes ||
+             f.status == ShapeStatus::singular)) {
+          zone.widen_to_reach(mesh, f.cell, f.x);
+          retry = true;
+        }
+    if (!retry) break;
   }
   for (const auto& f : failures)
     if (f.cell >= 0 && !(f.detJ > 0.0))
@@ -236,9 +271,14 @@ FaceQuadrature<Dim> face_quadrature(const Eigen::Matrix<double, Dim, corners_per
 /// is passed for any interface), elsewhere the EFG trace at face Gauss points. Trial gradients stay
 /// as they are, so the tangent becomes unsymmetric (Petrov-Galerkin).
 /// @param is_efg one flag per mesh cell; @param order Gauss points per face direction.
+///
+/// A boundary point outside the convex hull of its support (a thin cell whose corners' supports do
+/// not reach across it) widens those supports (EfgZone::widen_to_reach); apply_vci then returns
+/// false without touching `table`, and the caller rebuilds the EFG points with the new supports.
 template <int Dim, ShapeFunctionFamily Family>
-void apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, const EfgZone<Dim>& zone,
-               const Family& family, int order, PointTable<Dim>& table) {
+bool apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
+               const Family& family, int order, PointTable<Dim>& table, bool may_widen = true) {
+  bool widened = false;
   const Index nn = mesh.num_nodes();
   PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
   Eigen::VectorXd m = Eigen::VectorXd::Zero(nn);
@@ -291,13 +331,28 @@ void apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, const Efg
         continue;
       }
       zone.query(fq.x[q], s);
-      const auto st = family.evaluate_values(fq.x[q], s.X(), s.d(), v);
+      auto st = family.evaluate_values(fq.x[q], s.X(), s.d(), v);
+      if (st != ShapeStatus::converged) {
+        // A point exactly on a hull face is the degenerate case of max-ent; if its boundary
+        // treatment fails, evaluate a hair inside the cell instead (N is continuous up to the face).
+        const Vec<Dim> inward = (mesh.centroid(own.cell) - fq.x[q]) * 1e-7;
+        zone.query(fq.x[q] + inward, s);
+        st = family.evaluate_values(fq.x[q] + inward, s.X(), s.d(), v);
+      }
+      if (st != ShapeStatus::converged && may_widen &&
+          (st == ShapeStatus::outside_hull || st == ShapeStatus::too_few_nodes ||
+           st == ShapeStatus::singular)) {
+        zone.widen_to_reach(mesh, own.cell, fq.x[q]);
+        widened = true;
+        continue;
+      }
       if (st != ShapeStatus::converged)
         raise("EFG cell ", mesh.cell_id(own.cell), ": boundary integration point at (", fq.x[q].transpose(),
               ") has shape-function status ", to_string(st), " with ", s.n, " support nodes");
       for (int a = 0; a < s.n; ++a) b.col(s.nodes[static_cast<std::size_t>(a)]) += v.N()[a] * fq.area[q];
     }
   }
+  if (widened) return false;
   // Domain sums over the EFG points.
   std::vector<char> efg_point(static_cast<std::size_t>(table.size()), 0);
   for (Index q = 0; q < table.size(); ++q) {
@@ -324,6 +379,7 @@ void apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, const Efg
     for (std::size_t a = 0; a < ids.size(); ++a)
       table.dNt.col(off + static_cast<Index>(a)) += N[static_cast<Eigen::Index>(a)] * xi.col(ids[a]);
   }
+  return true;
 }
 
 }  // namespace meld
