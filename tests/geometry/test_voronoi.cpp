@@ -552,6 +552,30 @@ TEST_CASE_TEMPLATE("graded cloud: a refined patch next to a coarse region", T, s
   }
 }
 
+TEST_CASE_TEMPLATE("extreme grading: a dense speck in a coarse cloud (vertex verification path)", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  // Nodes at the speck's surface have cells reaching far out: their security ball holds the whole
+  // speck. The cells must still be exact (compared with clipping by every node) and cheap.
+  constexpr int Dim = T::value;
+  const int coarse = Dim == 2 ? 200 : 300, fine = Dim == 2 ? 3000 : 3000;
+  PointMatrix<Dim> P(Dim, coarse + fine);
+  P.leftCols(coarse) = random_cloud<Dim>(coarse, 5);
+  Box<Dim> speck;
+  speck.lo = Vec<Dim>::Constant(0.41), speck.hi = Vec<Dim>::Constant(0.42);
+  P.rightCols(fine) = random_cloud<Dim>(fine, 6, speck);
+  KdTree<Dim> tree(P);
+  const Box<Dim> box;
+  const auto vd = meld::voronoi(tree, box);
+  CHECK(std::abs(vd.volume.sum() - 1.0) <= 1e-10);
+  CHECK(vd.one_sided_pairs == 0);
+  for (Index I = 0; I < P.cols(); I += 9) {
+    const auto c = clip_all<Dim>(P, I, box);
+    CHECK(vd.volume[I] == doctest::Approx(c.volume).epsilon(1e-12));
+    CHECK(vd.h[I] == doctest::Approx(c.h).epsilon(1e-12));
+    CHECK(as_vector<Dim>(vd.neighbours(I)) == c.neighbours);
+  }
+}
+
 // ---- per-node boxes, single cells, options --------------------------------------------------------
 
 TEST_CASE_TEMPLATE("per-node boxes", T, std::integral_constant<int, 2>, std::integral_constant<int, 3>) {

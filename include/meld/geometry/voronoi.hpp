@@ -125,6 +125,7 @@ class ConvexPolygon {
   void reset(const Vec<2>& lo, const Vec<2>& hi) {
     reserve(8);
     n_ = 4;
+    std::fill_n(ok_.begin(), 4, std::int8_t{0});
     x_[0] = lo[0], y_[0] = lo[1], lab_[0] = box_face_label(1, 0);
     x_[1] = hi[0], y_[1] = lo[1], lab_[1] = box_face_label(0, 1);
     x_[2] = hi[0], y_[2] = hi[1], lab_[2] = box_face_label(1, 1);
@@ -155,8 +156,8 @@ class ConvexPolygon {
     for (int i = 0; i < n; ++i) runs += (c[i] != kVoroOut && c[i + 1 == n ? 0 : i + 1] == kVoroOut);
     if (runs != 1 || n_in == 0) throw VoronoiTopologyFailure{};
     int m = 0;
-    auto emit = [&](double vx, double vy, Index lab) {
-      nx_[m] = vx, ny_[m] = vy, nlab_[m] = lab;
+    auto emit = [&](double vx, double vy, Index lab, std::int8_t ok) {
+      nx_[m] = vx, ny_[m] = vy, nlab_[m] = lab, nok_[m] = ok;
       ++m;
     };
     auto cross = [&](int a, int b) {  // the point with s = 0 on edge (a in, b out)
@@ -167,18 +168,18 @@ class ConvexPolygon {
       const int b = a + 1 == n ? 0 : a + 1;
       const auto la = c[a], lb = c[b];
       if (la != kVoroOut) {
-        emit(x[a], y[a], (la == kVoroOn && lb == kVoroOut) ? J : lab_[a]);
+        emit(x[a], y[a], (la == kVoroOn && lb == kVoroOut) ? J : lab_[a], ok_[a]);
         if (la == kVoroIn && lb == kVoroOut) {
           const Vec<2> q = cross(a, b);
-          emit(q[0], q[1], J);
+          emit(q[0], q[1], J, 0);
         }
       } else if (lb == kVoroIn) {
         const Vec<2> q = cross(b, a);
-        emit(q[0], q[1], lab_[a]);
+        emit(q[0], q[1], lab_[a], 0);
       }
     }
     n_ = m;
-    std::swap(x_, nx_), std::swap(y_, ny_), std::swap(lab_, nlab_);
+    std::swap(x_, nx_), std::swap(y_, ny_), std::swap(lab_, nlab_), std::swap(ok_, nok_);
     return true;
   }
 
@@ -204,17 +205,26 @@ class ConvexPolygon {
   }
   int n_vertices() const { return n_; }
 
+  /// Vertex slots for the verification pass: a vertex is marked once no node is closer to it.
+  int next_unverified() const {
+    for (int i = 0; i < n_; ++i)
+      if (!ok_[i]) return i;
+    return -1;
+  }
+  Vec<2> vertex(int i) const { return {x_[i], y_[i]}; }
+  void set_verified(int i) { ok_[i] = 1; }
+
  private:
   void reserve(int n) {
     if (static_cast<int>(x_.size()) >= n) return;
     const auto cap = static_cast<std::size_t>(std::max(2 * n, 16));
     for (auto* v : {&x_, &y_, &nx_, &ny_, &s_}) v->resize(cap);
-    lab_.resize(cap), nlab_.resize(cap), cls_.resize(cap);
+    lab_.resize(cap), nlab_.resize(cap), cls_.resize(cap), ok_.resize(cap), nok_.resize(cap);
   }
   int n_ = 0;
   std::vector<double> x_, y_, nx_, ny_, s_;
   std::vector<Index> lab_, nlab_;
-  std::vector<std::int8_t> cls_;
+  std::vector<std::int8_t> cls_, ok_, nok_;
 };
 
 /// A convex polyhedron (cell in 3D) in coordinates relative to the node, stored by its dual:
@@ -387,6 +397,15 @@ class ConvexPolyhedron {
   /// Faces of positive area (after finish()).
   int n_faces() const { return static_cast<int>(faces_.size()); }
 
+  /// Vertex slots for the verification pass: a vertex is marked once no node is closer to it.
+  int next_unverified() const {
+    for (int t = 0; t < nt_; ++t)
+      if (live_[t] && !ok_[t]) return t;
+    return -1;
+  }
+  Vec<3> vertex(int t) const { return {x_[t], y_[t], z_[t]}; }
+  void set_verified(int t) { ok_[t] = 1; }
+
  private:
   struct Border {
     int a, b;        // directed plane pair of a conflict triangle
@@ -425,6 +444,7 @@ class ConvexPolyhedron {
     r2_[t] = x * x + y * y + z * z;
     R2_ = std::max(R2_, r2_[t]);
     live_[t] = 1;
+    ok_[t] = 0;
   }
   void kill_triangle(int t) {
     for (const int q : {ta_[t], tb_[t], tc_[t]})
@@ -437,7 +457,7 @@ class ConvexPolyhedron {
     if (static_cast<int>(x_.size()) >= n) return;
     const auto cap = static_cast<std::size_t>(std::max(2 * n, 64));
     for (auto* v : {&x_, &y_, &z_, &s_, &r2_}) v->resize(cap, 0.0);
-    ta_.resize(cap), tb_.resize(cap), tc_.resize(cap), live_.resize(cap, 0);
+    ta_.resize(cap), tb_.resize(cap), tc_.resize(cap), live_.resize(cap, 0), ok_.resize(cap, 0);
   }
   void reserve_planes(int n) {
     if (static_cast<int>(label_.size()) >= n) return;
@@ -454,7 +474,7 @@ class ConvexPolyhedron {
   int nt_ = 0;
   std::vector<double> x_, y_, z_, s_, r2_;
   std::vector<int> ta_, tb_, tc_;
-  std::vector<std::int8_t> live_;
+  std::vector<std::int8_t> live_, ok_;  // ok_: verified, no node is closer to the vertex
   std::vector<int> tfree_;
   double R2_ = 0.0;
   // planes = faces of the cell
@@ -533,8 +553,10 @@ class VoronoiWorker {
         if (d2 >= lo2 && d2 < hi2 && nb.index != I) fresh_.push_back({nb.index, d2});
       }
     };
-    // Clips the gathered nodes nearest first; false once the security radius is reached. Sorting
-    // goes in chunks: the nearest few first, then only what is still inside the security ball.
+    // Clips the gathered nodes nearest first. Sorting goes in chunks: the nearest few first, then
+    // only what is still inside the security ball.
+    enum Status { kStopped, kExhausted, kTooMany };
+    int tested = 0;
     auto clip_all = [&]() {
       auto first = fresh_.begin(), end = fresh_.end();
       while (first != end) {
@@ -545,14 +567,15 @@ class VoronoiWorker {
         }
         std::sort(first, last, by_distance);
         for (auto it = first; it != last; ++it) {
-          if (it->dist2 > 4.0 * R2) return false;
+          if (it->dist2 > 4.0 * R2) return kStopped;
+          if (tested++ == kMaxTested) return kTooMany;
           if (cell_.clip(P.col(it->index) - x, it->dist2, it->index, eps)) R2 = cell_.max_r2();
         }
         // What lies beyond the security radius now can never cut: drop it.
         end = std::partition(last, end, [&](const Neighbour& nb) { return nb.dist2 <= 4.0 * R2; });
         first = last;
       }
-      return end == fresh_.end();
+      return end == fresh_.end() ? kExhausted : kStopped;
     };
     gather(candidates, 0.0, rho2);
     if (!fresh_.empty()) {
@@ -561,22 +584,53 @@ class VoronoiWorker {
         raise("voronoi: nodes ", std::min(I, nearest->index), " and ", std::max(I, nearest->index),
               " coincide (distance ", std::sqrt(nearest->dist2), " < ", tc, ")");
     }
-    if (!clip_all()) return;
+    Status status = clip_all();
     // Everything closer than sqrt(covered2) is done; grow until the security ball is inside.
     double covered2 = rho2;
-    while (4.0 * R2 >= covered2) {
+    while (status == kExhausted && 4.0 * R2 >= covered2) {
       const double r2 =
           std::max(std::min(4.0 * R2 * (1.0 + 1e-9), kRadiusGrowth2 * covered2), covered2 * 1.0625);
       tree_.radius_query(x, std::sqrt(r2), hits_);
       const double next2 = r2 * (1.0 - 1e-12);  // the query is strict and rounds its own way
       gather(hits_, covered2, next2);
-      if (!clip_all()) return;
+      status = clip_all();
       covered2 = next2;
+    }
+    if (status == kTooMany) verify_vertices(I, x, eps);
+  }
+
+  /// The security ball is blind to direction: next to a much finer region it holds thousands of
+  /// nodes that cannot cut. Then each vertex v is checked instead: a node cuts v exactly when it is
+  /// closer to v than X_I is, so the nearest node to v either cuts (clip by it) or proves that no
+  /// node ever will (v is final). Ends when every vertex is final: the cell is exact.
+  void verify_vertices(Index I, const Vec<Dim>& x, double eps) {
+    const auto& P = tree_.points();
+    for (int v = cell_.next_unverified(); v >= 0; v = cell_.next_unverified()) {
+      const Vec<Dim> q = cell_.vertex(v);
+      tree_.nearest(x + q, 2, own_);
+      const Neighbour* nb = nullptr;
+      for (const Neighbour& h : own_)
+        if (h.index != I) {
+          nb = &h;
+          break;
+        }
+      if (nb != nullptr) {
+        const Vec<Dim> p = P.col(nb->index) - x;
+        const double d2 = p.squaredNorm();
+        if (p.dot(q) - 0.5 * d2 > eps * std::sqrt(d2)) {
+          cell_.clip(p, d2, nb->index, eps);
+          continue;
+        }
+      }
+      cell_.set_verified(v);
     }
   }
 
   // Nodes sorted at a time before the security radius is re-applied.
   static constexpr std::ptrdiff_t kChunk = Dim == 2 ? 12 : 24;
+  // Nodes tried inside the security ball before switching to vertex verification (a typical
+  // cell tries ~18 in 2D, ~41 in 3D).
+  static constexpr int kMaxTested = Dim == 2 ? 64 : 160;
   // Each radius round reaches at most this factor (squared) beyond the last.
   static constexpr double kRadiusGrowth2 = Dim == 2 ? 4.0 : 2.5;
 
@@ -755,23 +809,45 @@ VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const Vo
   if (errors[first]) std::rethrow_exception(errors[first]);
 
   if (opt.neighbours) {
+    // Node I's raw list, where its thread left it.
+    auto raw = [&](Index I) {
+      const auto i = static_cast<std::size_t>(I);
+      return std::span<const Index>(buffers[static_cast<std::size_t>(owner[i])].data() + start[i],
+                                    static_cast<std::size_t>(count[i]));
+    };
+    // Symmetry check in processing order: a neighbour's list then sits close by in memory.
+    std::vector<std::vector<std::pair<Index, Index>>> missing_of(static_cast<std::size_t>(n_threads));
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) num_threads(n_threads)
+#endif
+    for (Index q = 0; q < n; ++q) {
+      int t = 0;
+#if defined(MELD_HAVE_OPENMP)
+      t = omp_get_thread_num();
+#endif
+      const Index I = order[static_cast<std::size_t>(q)];
+      for (const Index J : raw(I)) {
+        const auto nj = raw(J);
+        if (!std::binary_search(nj.begin(), nj.end(), I))
+          missing_of[static_cast<std::size_t>(t)].push_back({J, I});
+      }
+    }
     out.neighbour_offsets.assign(static_cast<std::size_t>(n) + 1, 0);
     for (Index I = 0; I < n; ++I)
       out.neighbour_offsets[static_cast<std::size_t>(I) + 1] =
           out.neighbour_offsets[static_cast<std::size_t>(I)] + count[static_cast<std::size_t>(I)];
     out.neighbour_ids.resize(static_cast<std::size_t>(out.neighbour_offsets.back()));
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) num_threads(n_threads)
+#endif
     for (Index I = 0; I < n; ++I) {
-      const auto& buf = buffers[static_cast<std::size_t>(owner[static_cast<std::size_t>(I)])];
-      std::copy_n(buf.begin() + start[static_cast<std::size_t>(I)], count[static_cast<std::size_t>(I)],
-                  out.neighbour_ids.begin() + out.neighbour_offsets[static_cast<std::size_t>(I)]);
+      const auto r = raw(I);
+      std::copy(r.begin(), r.end(),
+                out.neighbour_ids.begin() + out.neighbour_offsets[static_cast<std::size_t>(I)]);
     }
     // Make the relation symmetric (union); count the pairs only one side saw.
     std::vector<std::pair<Index, Index>> missing;
-    for (Index I = 0; I < n; ++I)
-      for (const Index J : out.neighbours(I)) {
-        const auto nj = out.neighbours(J);
-        if (!std::binary_search(nj.begin(), nj.end(), I)) missing.push_back({J, I});
-      }
+    for (const auto& m : missing_of) missing.insert(missing.end(), m.begin(), m.end());
     out.one_sided_pairs = static_cast<Index>(missing.size());
     if (!missing.empty()) {
       std::vector<std::vector<Index>> lists(static_cast<std::size_t>(n));
