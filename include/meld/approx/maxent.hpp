@@ -18,6 +18,16 @@
 #include <limits>
 #include <string_view>
 
+// GCC 12 reports "may be used uninitialized" inside its own AVX-512 intrinsics when Eigen's packet
+// reductions and exp are inlined here (the _mm256_undefined_pd() of _mm512_extractf64x4_pd; GCC
+// PR 105593, fixed in GCC 13). Silenced for this header only.
+#if defined(__GNUC__) && !defined(__clang__) && __GNUC__ < 13
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+#pragma GCC diagnostic ignored "-Wuninitialized"
+#define MELD_MAXENT_POP_DIAGNOSTICS
+#endif
+
 namespace meld {
 
 namespace detail::maxent {
@@ -159,9 +169,10 @@ void accumulate(const Level<K>& L, const VecK<K>& lam, double shift, Moments<K>&
 // could overflow. Leaves exp(-lambda.y_a - shift) in L.e.
 template <int K>
 void moments(const Level<K>& L, const VecK<K>& lam, Moments<K>& mo) {
-  const double ln = lam.norm();
-  if (ln == 0.0) return accumulate<K, Exps::zero>(L, lam, 0.0, mo);
-  if (ln * L.yall <= no_shift_bound) return accumulate<K, Exps::direct>(L, lam, 0.0, mo);
+  const double ln2 = lam.squaredNorm();
+  if (ln2 == 0.0) return accumulate<K, Exps::zero>(L, lam, 0.0, mo);
+  if (ln2 * L.yall * L.yall <= no_shift_bound * no_shift_bound)
+    return accumulate<K, Exps::direct>(L, lam, 0.0, mo);
   Pack vmax = Pack::Constant(-inf);
   for (int i = 0; i < L.n_pad; i += lanes) {
     Pack ea = -lam[0] * load(L.y[0] + i);
@@ -480,16 +491,19 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
                   const Sink& out) {
   Moments<K> mo;
   moments<K>(L, lam, mo);
-  VecK<K> dir_prev = VecK<K>::Zero();
+  // Scalar square roots and divisions sit on the critical path of every iteration: norms are
+  // compared squared and the step direction is normalised only when the face check needs it.
+  VecK<K> step_prev = VecK<K>::Zero();
   bool have_prev = false;
   ShapeStatus fail = ShapeStatus::not_converged;
   Face<K> f;
+  const double tol2 = ctl.tol * ctl.tol;
   for (;;) {
-    if (!(mo.Z > 0.0) || !std::isfinite(mo.Z) || !(lam.norm() < runaway)) {
+    if (!(mo.Z > 0.0) || !std::isfinite(mo.Z) || !(lam.squaredNorm() < runaway * runaway)) {
       fail = ShapeStatus::outside_hull;
       break;
     }
-    if (mo.r.norm() <= ctl.tol) {
+    if (mo.r.squaredNorm() <= tol2) {
       if (finalize<K, Grad>(L, mo, out)) return ShapeStatus::converged;
       fail = ShapeStatus::singular;
       break;
@@ -497,7 +511,7 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
     // Every active node has lambda.y_a > 0: the plane through x normal to lambda separates x from
     // the hull (for x in the hull some node always has lambda.y_a <= 0). m is known once |lambda|
     // is large enough for the shifted exponents, as it must become for a point outside.
-    if (mo.m < -geom_tol * lam.norm()) return ShapeStatus::outside_hull;
+    if (mo.m < 0.0 && mo.m < -geom_tol * lam.norm()) return ShapeStatus::outside_hull;
     if (iters >= ctl.max_iterations) {
       fail = ShapeStatus::not_converged;
       break;
@@ -509,16 +523,16 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
     }
     const VecK<K> delta = Hi * mo.r;
     const double slope = mo.r.dot(delta);
-    const VecK<K> dir = delta.normalized();
     // A point on a face converges only linearly (lambda runs off along the face normal, to which the
     // step direction converges): check for it once the solve is slow.
     if (ctl.faces && have_prev && iters >= face_check_from) {
-      const double tau = std::clamp(4.0 * (dir - dir_prev).norm(), 1e-6, 0.25) * L.ymax;
+      const VecK<K> dir = delta.normalized();
+      const double tau = std::clamp(4.0 * (dir - step_prev.normalized()).norm(), 1e-6, 0.25) * L.ymax;
       const Verdict vd = analyse<K>(L, dir, tau, true, f);
       if (vd == Verdict::face) return on_face<K, Grad>(L, f, pool, idx_col, ctl, lam, iters, out);
       if (vd == Verdict::outside) return ShapeStatus::outside_hull;
     }
-    dir_prev = dir;
+    step_prev = delta;
     have_prev = true;
     // |log Z| <~ |lambda| max|y| + log n: the decrease is resolvable when slope >> eps |log Z|.
     if (slope > flat_decrease * (1.0 + lam.norm() * L.yall)) {
@@ -529,17 +543,20 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
       for (int t = 0; t < max_backtracks; ++t) {
         lam = lam0 + alpha * delta;
         moments<K>(L, lam, mo);  // an accepted trial is the next iterate: no exp is wasted
-        // Armijo on log Z through the ratio t = Z(trial) / Z(current); log t <= t - 1, so the log
-        // is needed only when t - 1 alone does not show enough decrease.
-        double ratio = mo.Z / Z0;
-        if (mo.shift != shift0) ratio *= std::exp(mo.shift - shift0);
+        // Armijo on log Z through the ratio t = Z(trial) / Z(current): log t <= t - 1, so
+        // Z <= Z0 (1 + target) is enough, and the log is needed only when that fails.
         const double target = -armijo_c * alpha * slope;
-        if (ratio - 1.0 <= target || std::log(ratio) <= target) {
+        if (mo.shift == shift0 && mo.Z <= Z0 * (1.0 + target)) {
+          accepted = true;
+          break;
+        }
+        const double log_ratio = std::log(mo.Z / Z0) + (mo.shift - shift0);
+        if (log_ratio <= target) {
           accepted = true;
           break;
         }
         // Minimiser of the quadratic through f0, f0' = -slope and f(alpha), kept in [0.1, 0.5] alpha.
-        const double curv = std::log(ratio) + alpha * slope;
+        const double curv = log_ratio + alpha * slope;
         double next = 0.5 * alpha;
         if (std::isfinite(curv) && curv > 0.0)
           next = std::clamp(0.5 * slope * alpha * alpha / curv, 0.1 * alpha, 0.5 * alpha);
@@ -567,7 +584,7 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
       cand[nc++] = -v;
     }
   }
-  if (have_prev) cand[nc++] = dir_prev;
+  if (have_prev && step_prev.squaredNorm() > 0.0) cand[nc++] = step_prev.normalized();
   if (lam.norm() > 0.0 && std::isfinite(lam.norm())) cand[nc++] = lam.normalized();
   for (int c = 0; c < nc; ++c)
     for (double tau : {1e-6, 1e-3, 1e-1}) {
@@ -769,3 +786,8 @@ class MaxEnt {
 };
 
 }  // namespace meld
+
+#if defined(MELD_MAXENT_POP_DIAGNOSTICS)
+#pragma GCC diagnostic pop
+#undef MELD_MAXENT_POP_DIAGNOSTICS
+#endif
