@@ -2,7 +2,7 @@
 /// @file
 /// Local maximum-entropy (max-ent) shape functions with a prior: Sukumar & Wright (2007), which for a
 /// Gaussian prior are the local max-ent (LME) functions of Arroyo & Ortiz (2006). DESIGN.md 3.1;
-/// docs/theory_maxent.md derives every formula used here.
+/// docs/theory.md ("Local maximum-entropy shape functions") derives every formula used here.
 
 #include <meld/approx/detail/weight_packet.hpp>
 #include <meld/approx/weight.hpp>
@@ -606,7 +606,7 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
 /// @f$ r(\lambda) = \sum_a N_a \tilde X_a = 0 @f$ (linear reproduction). Newton:
 /// @f$ \lambda \leftarrow \lambda + H^{-1} r @f$, @f$ H = \sum_a N_a \tilde X_a \tilde X_a^T - r r^T @f$,
 /// with Armijo backtracking on @f$\log Z@f$ while the decrease is above round-off. Gradients,
-/// from differentiating the constraint (docs/theory_maxent.md), with
+/// from differentiating the constraint (docs/theory.md), with
 /// @f$ g_a = \nabla w_a / w_a @f$, @f$ \bar g = \sum_b N_b g_b @f$,
 /// @f$ A = \sum_b N_b \tilde X_b \otimes g_b @f$:
 /// @f[ \nabla N_a = N_a \left[ g_a - \bar g + (I - A)^T H^{-1} \tilde X_a \right]. @f]
@@ -614,8 +614,11 @@ ShapeStatus solve(Level<K>& L, const Pool& pool, int idx_col, const Control& ctl
 ///
 /// Numerics: coordinates are shifted to `x` and scaled by the support spacing
 /// `s` = mean distance from `x` to the nodes with non-zero prior; the largest exponent is subtracted
-/// before `exp`; convergence is `|r| <= tolerance * s`. Nodes with zero prior stay in the output with
-/// `N_a = 0` and `grad N_a = 0`.
+/// before `exp` whenever an exponent could overflow (never while |lambda s| max|X_a - x| / s <= 600);
+/// convergence is `|r| <= tolerance * s`. The values then get one linearised Newton step
+/// (no exp) and the gradient is that of the functions with the final small `r` held fixed (it is
+/// the formula above at r = 0), so all four consistency conditions hold to round-off. Nodes with
+/// zero prior stay in the output with `N_a = 0` and `grad N_a = 0`.
 ///
 /// Points exactly on a face, edge or vertex of the convex hull of the nonzero-prior nodes (within
 /// 1e-10 s; `Params::boundary_detection`) get the lower-dimensional max-ent functions of the nodes on
@@ -664,7 +667,8 @@ class MaxEnt {
   ///   `dN` are set to 0.
   /// @return converged, too_few_nodes (fewer than Dim + 1 nodes with non-zero prior), outside_hull
   ///   (x outside the convex hull of those nodes: lambda runs away), singular (coplanar / collinear
-  ///   nodes: H singular) or not_converged. Never throws (beyond `out` growing its storage).
+  ///   nodes: H singular) or not_converged. Never throws (beyond `out` growing its storage, and
+  ///   MELD_ASSERT on misuse: one radius per node, radii > 0).
   ShapeStatus evaluate(const Vec<Dim>& x, Eigen::Ref<const PointMatrix<Dim>> nodes,
                        Eigen::Ref<const Eigen::VectorXd> radii, ShapeValues<Dim>& out) const {
     return run<true>(x, nodes, radii, out, nullptr);
