@@ -24,8 +24,6 @@ using meld::KdTree;
 using meld::PointMatrix;
 using meld::Vec;
 
-using Dims = std::tuple<std::integral_constant<int, 2>, std::integral_constant<int, 3>>;
-
 template <int Dim>
 PointMatrix<Dim> random_cloud(int n, unsigned seed, const Box<Dim>& box = {}) {
   std::mt19937 rng(seed);

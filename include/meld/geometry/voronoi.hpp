@@ -2,34 +2,40 @@
 /// @file
 /// Voronoi cells of a node set, clipped to a box: cell volume, natural neighbours and nodal
 /// spacing `h_I` (DESIGN.md section 4). Written in-house on plain arrays; no Voronoi library.
+/// The narrative, with measured figures, is docs/voronoi.md.
 ///
 /// **Algorithm.** Each cell is built on its own. It starts as the node's box, in coordinates
-/// relative to the node `X_I`, and is clipped by the bisector half-space of one neighbour `X_J` at
-/// a time, nearest neighbours first:
+/// relative to the node `X_I`, and is clipped by the bisector half-space of one node `X_J` at a
+/// time, nearest first:
 /// @f[ H_J = \{ v : p_J \cdot v \le |p_J|^2 / 2 \}, \qquad p_J = X_J - X_I . @f]
-/// **Security radius.** Let `R` be the largest distance from `X_I` to a vertex of the current cell.
-/// The cell lies in the ball `B(X_I, R)`. A neighbour at distance `|p_J| >= 2R` has its bisector at
-/// distance `|p_J|/2 >= R` from `X_I`, so `p_J . v <= |p_J| R <= |p_J|^2/2` for every vertex `v`:
-/// it cannot cut the cell. Clipping only shrinks the cell, so `R` only decreases and every farther
-/// neighbour is excluded as well. The loop therefore stops at the first neighbour with
-/// `|p_J|^2 > 4 R^2` (squared distances, no roots).
 ///
-/// **Neighbour fetching.** The nearest `batch` neighbours come from `KdTree::nearest` (sorted). If
-/// they do not reach the security radius, the rest is fetched either by doubling the batch (when the
-/// ball of radius `2R` is still much larger than the ball the batch covered, which is what happens
-/// next to a coarse region of a graded cloud) or, once the cell is nearly final, by one
-/// `KdTree::radius_query` of radius `2R` whose points are clipped in any order (every point in it
-/// must be tried anyway, and a k-nearest query of that size costs two to three times more).
+/// **Security radius.** Let `R` be the largest distance from `X_I` to a vertex of the current cell;
+/// the cell lies in the ball `B(X_I, R)`. A node at distance `|p_J| >= 2R` has its bisector at
+/// distance `|p_J|/2 >= R` from `X_I`, so `p_J . v <= |p_J| R <= |p_J|^2/2` for every vertex `v`: it
+/// cannot cut. Clipping only shrinks the cell, so `R` never grows and every farther node is
+/// excluded too: the loop stops at the first node with `|p_J|^2 > 4 R^2` (squared, no roots).
+/// Next to a much finer region the ball `B(X_I, 2R)` may hold thousands of nodes that cannot cut;
+/// after a fixed number of tries each vertex `v` is then checked on its own: a node cuts `v`
+/// exactly when it is closer to `v` than `X_I` is, so one nearest-node query per vertex either
+/// finds a cutting node or proves that none exists.
+///
+/// **Neighbour fetching, determinism.** The full diagram visits nodes along a Morton curve, in
+/// groups that are leaves of the implied octree; each group makes one kd-tree radius query and each
+/// member takes from it the ball it is sure to be complete in. Whatever the source (that list, the
+/// `batch` nearest for a single cell, later radius queries of growing size), the bisectors are
+/// clipped in the global order of (distance, node id), so each cell is bitwise a function of its
+/// node alone: independent of thread count, grouping and batch size.
 ///
 /// **Robustness.** A vertex is *outside* a bisector when its signed distance exceeds
-/// `eps = coincidence_tolerance * diag(box) / 4`, *inside* when below `-eps`, and *on* it
-/// otherwise; each vertex is classified once per plane and the topology is rebuilt from those
-/// labels alone. A plane cuts only when some vertex is outside; vertices on it are kept (never
-/// duplicated), so a bisector that merely touches the cell at a vertex or an edge, as on a lattice,
-/// leaves the cell unchanged and makes no face. Faces that keep no inside vertex are dropped. Every
-/// face therefore has a vertex more than `eps` from the plane of some neighbouring face: no slivers,
-/// no zero-area faces, and the natural-neighbour relation is symmetric. Should the labels ever be
-/// inconsistent (a face cut twice), the cell is rebuilt with a larger `eps`.
+/// `eps = coincidence_tolerance * diag(box) / 4`, *on* it within `eps`, *inside* otherwise; each
+/// vertex is classified once per plane and the new topology follows from those labels alone. A
+/// plane cuts only when some vertex is outside, so a bisector that merely touches the cell at a
+/// vertex or an edge (lattices, cospherical nodes) changes nothing and makes no face. In 3D a new
+/// vertex next to a kept vertex that is on the plane takes its position bitwise, so a vertex where
+/// k > 3 faces meet is stored as coincident copies that always classify alike; a face counts as a
+/// natural neighbour when it is wider than the band, `area > eps * longest edge`, a property of the
+/// face alone, so both cells sharing it agree. Inconsistent labels (impossible for an exactly
+/// convex cell) make the cell rebuild with a wider band.
 
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
@@ -59,7 +65,8 @@ struct VoronoiOptions {
   bool keep_vertices = false;
   /// Collect natural neighbours (the CSR arrays of VoronoiDiagram).
   bool neighbours = true;
-  /// Size of the first k-nearest batch fetched from the kd-tree (the node itself excluded).
+  /// k-nearest batch that starts a single cell (voronoi_cell; the full diagram shares queries
+  /// between neighbouring nodes instead). Only speed depends on it, never the result.
   int batch = 32;
   /// Two nodes closer than this times the box diagonal are coincident (a meld::Error); a quarter
   /// of it is the thickness of the "on the plane" band used to classify cell vertices.
@@ -118,7 +125,9 @@ constexpr Index box_face_label(int axis, int side) { return -1 - (2 * axis + sid
 
 /// A convex polygon (cell in 2D), vertices counter-clockwise in coordinates relative to the node.
 /// Edge `i` runs from vertex `i` to vertex `i+1` and carries the label of the plane it lies on
-/// (a node id, or a negative box-face label).
+/// (a node id, or a negative box-face label). A clip keeps the vertices on the line and creates
+/// new ones only on edges that cross it from inside to outside, so no two vertices are closer
+/// than the band and every edge, hence every natural neighbour, has positive length.
 class ConvexPolygon {
  public:
   /// The box `[lo, hi]` (relative coordinates).
@@ -607,9 +616,9 @@ class VoronoiWorker {
     const auto& P = tree_.points();
     for (int v = cell_.next_unverified(); v >= 0; v = cell_.next_unverified()) {
       const Vec<Dim> q = cell_.vertex(v);
-      tree_.nearest(x + q, 2, own_);
+      tree_.nearest(x + q, 2, nn_);
       const Neighbour* nb = nullptr;
-      for (const Neighbour& h : own_)
+      for (const Neighbour& h : nn_)
         if (h.index != I) {
           nb = &h;
           break;
@@ -637,7 +646,7 @@ class VoronoiWorker {
   const KdTree<Dim>& tree_;
   VoronoiOptions opt_;
   ConvexCell<Dim> cell_;
-  std::vector<Neighbour> own_, hits_, fresh_;
+  std::vector<Neighbour> own_, hits_, fresh_, nn_;
 };
 
 inline void check_voronoi_options(const VoronoiOptions& opt) {
