@@ -1,0 +1,191 @@
+// Newton-Raphson on the plate with a hole (DESIGN 10.1): quadratic convergence in a plastic step
+// with the consistent F-bar tangent, and the cut-back / failure protocol of StaticSolver::advance.
+
+#include "solve_support.hpp"
+
+#include <meld/material/j2_finite_strain.hpp>
+#include <meld/mesh/generators.hpp>
+
+#include <doctest/doctest.h>
+
+#include <string>
+
+namespace {
+
+using Plate = meld_test::FeModel<3, meld::J2FiniteStrain, meld::SparseLU>;
+const meld::J2FiniteStrain plate_material({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3});
+constexpr double plate_stretch = 0.15;  // u_y on y = 1.8 at load factor 1 (15 steps in the example)
+
+// The boundary conditions of examples/plate_with_hole.
+meld::StaticSolver<3, meld::J2FiniteStrain, meld::SparseLU>& build_plate(Plate& p,
+                                                                         meld::NewtonParams newton = {}) {
+  const auto& m = p.mesh;
+  return p.build({meld::Dirichlet<3>::fixed("symmetry_x", m.node_set("symmetry_x"), 0),
+                  meld::Dirichlet<3>::fixed("symmetry_y", m.node_set("symmetry_y"), 1),
+                  meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
+                  meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, plate_stretch)},
+                 plate_material, newton);
+}
+
+meld::Index plastic_points(const std::vector<meld::J2FiniteStrain::State>& states) {
+  meld::Index n = 0;
+  for (const auto& s : states) n += s.eps_p > 0.0;
+  return n;
+}
+
+// The quadratic tail of a Newton history: the pairs (r_k, r_{k+1}) after the set of plastic points
+// has stopped changing (before that the residual is not smooth and Newton need not converge
+// quadratically) and with r_{k+1} above the round-off floor.
+struct Tail {
+  double C = 0.0;  // max r_{k+1} / r_k^2 over the pairs
+  int pairs = 0;
+  bool full_steps = true;  // the line search took s = 1 for every correction in the tail
+};
+Tail quadratic_tail(const meld::NewtonReport& r, double floor) {
+  Tail t;
+  std::size_t settled = r.plastic_points.size() - 1;
+  while (settled > 0 && r.plastic_points[settled - 1] == r.plastic_points.back()) --settled;
+  for (std::size_t k = settled; k + 1 < r.residuals.size(); ++k) {
+    t.full_steps = t.full_steps && r.step_lengths[k + 1] == 1.0;
+    if (r.residuals[k + 1] <= floor) continue;
+    t.C = std::max(t.C, r.residuals[k + 1] / (r.residuals[k] * r.residuals[k]));
+    ++t.pairs;
+  }
+  return t;
+}
+
+// Equilibrium of the current state: prescribed values at the solver's load factor on the
+// constrained DOFs, and the free residual within the Newton tolerance of the reactions.
+template <class S>
+void check_converged_state(const S& solver, const Plate& p) {
+  const auto& u = solver.displacement();
+  const auto& f = solver.internal_force();
+  const auto& dofs = solver.dofs();
+  for (meld::Index i : p.mesh.node_set("load"))
+    CHECK(u[i * 3 + 1] == doctest::Approx(solver.load_factor() * plate_stretch).epsilon(1e-12));
+  double free = 0.0, fixed = 0.0;
+  for (meld::Index d = 0; d < dofs.num_dofs(); ++d) (dofs.eq(d) >= 0 ? free : fixed) += f[d] * f[d];
+  CHECK(std::sqrt(free) <= 1e-8 * std::sqrt(fixed));
+}
+
+}  // namespace
+
+TEST_CASE("plate with a hole: Newton converges quadratically in plastic steps (F-bar, SparseLU)") {
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = build_plate(plate);  // default Newton: energy line search on
+  int pairs = 0;
+  double C = 0.0;
+  for (int step = 1; step <= 4; ++step) {
+    const meld::Index before = plastic_points(solver.states());
+    const auto rep = solver.advance(step / 15.0, step);
+    REQUIRE(rep.last.converged);
+    const auto& r = rep.last;
+    const Tail t = quadratic_tail(r, 1e-11);
+    MESSAGE(
+        "step " << step << " (u_y = " << step * plate_stretch / 15 << "): " << rep.iterations
+                << " iterations, " << rep.cutbacks << " cut-backs, points with eps_p > 0: " << before
+                << " -> " << plastic_points(solver.states()) << "; last sub-step: relative residuals "
+                << meld_test::join(r.residuals, 2) << "; plastic points per iteration "
+                << meld_test::join(std::vector<double>(r.plastic_points.begin(), r.plastic_points.end()), 4)
+                << "; line-search steps " << meld_test::join(r.step_lengths, 2) << "; tail: " << t.pairs
+                << " pairs, max r_{k+1} / r_k^2 = " << t.C);
+    // Plastic steps: points flow plastically at the converged iterate of each.
+    CHECK(r.plastic_points.back() > 0);
+    CHECK(r.residuals.back() <= 1e-8);
+    CHECK(t.full_steps);
+    pairs += t.pairs;
+    C = std::max(C, t.C);
+  }
+  CHECK(pairs >= 4);
+  CHECK(C <= 10.0);
+}
+
+TEST_CASE("a step that Newton cannot take in one go is cut back and then converges") {
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = build_plate(plate, {.max_iterations = 6});
+  // From the virgin state straight to u_y = 0.015 (past the peak load): six iterations are not
+  // enough for the whole increment, but they are for its parts.
+  const double lambda = 0.015 / plate_stretch;
+  const auto rep = solver.advance(lambda, 1);
+  MESSAGE("one step to u_y = 0.015 with at most 6 iterations: " << rep.cutbacks << " cut-backs, "
+                                                                << rep.substeps << " sub-steps, "
+                                                                << rep.iterations << " iterations");
+  CHECK(rep.cutbacks > 0);
+  CHECK(rep.substeps > 1);
+  CHECK(rep.last.converged);
+  CHECK(solver.load_factor() == doctest::Approx(lambda));
+  CHECK(plastic_points(solver.states()) > 0);
+  check_converged_state(solver, plate);
+}
+
+TEST_CASE("a step that cannot converge raises meld::Error naming the step and keeps the converged state") {
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = build_plate(plate);
+  REQUIRE(solver.advance(1.0 / 15, 1).last.converged);
+  const double lambda = solver.load_factor();
+  const Eigen::VectorXd u = solver.displacement(), f = solver.internal_force();
+  const auto states = solver.states();
+
+  SUBCASE("an absurd compression inverts elements at every cut-back") {
+    // u_y = -750 on a plate 1.8 long: even after 8 bisections the increment inverts elements.
+    try {
+      solver.advance(-5000.0, 2);
+      FAIL("the step should have failed");
+    } catch (const meld::Error& e) {
+      const std::string what = e.what();
+      MESSAGE("error: " << what);
+      CHECK(what.find("step 2") != std::string::npos);
+      CHECK(what.find("inverted") != std::string::npos);
+      CHECK(what.find("cut-backs") != std::string::npos);
+    }
+  }
+  SUBCASE("one iteration per attempt is never enough") {
+    solver.newton_params().max_iterations = 1;
+    try {
+      solver.advance(2.0 / 15, 7);
+      FAIL("the step should have failed");
+    } catch (const meld::Error& e) {
+      const std::string what = e.what();
+      MESSAGE("error: " << what);
+      CHECK(what.find("step 7") != std::string::npos);
+      CHECK(what.find("no convergence in 1 iterations") != std::string::npos);
+    }
+  }
+  // Nothing of the failed attempts is left behind: the displacements and histories are the
+  // converged ones, bit for bit; the internal forces are re-evaluated there (from the converged
+  // history instead of the history at the start of the step, so equal to round-off).
+  CHECK(solver.load_factor() == lambda);
+  CHECK((solver.displacement() - u).cwiseAbs().maxCoeff() == 0.0);
+  CHECK((solver.internal_force() - f).norm() <= 1e-12 * f.norm());
+  bool same = true;
+  for (std::size_t q = 0; q < states.size(); ++q)
+    same =
+        same && states[q].eps_p == solver.states()[q].eps_p && states[q].Cp_inv == solver.states()[q].Cp_inv;
+  CHECK(same);
+  check_converged_state(solver, plate);
+  // And the solver carries on from there.
+  solver.newton_params().max_iterations = 25;
+  CHECK(solver.advance(2.0 / 15, 2).last.converged);
+}
+
+TEST_CASE("unloading is a step like any other: a small unloading from a plastic state is elastic") {
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = build_plate(plate);
+  for (int step = 1; step <= 2; ++step) REQUIRE(solver.advance(step / 15.0, step).last.converged);
+  const auto loaded = solver.states();
+  const double r_loaded = solver.reaction(plate.mesh.node_set("load"))[1];
+  const auto rep = solver.advance(1.8 / 15.0, 3);  // back by 10% of the stretch
+  CHECK(rep.last.converged);
+  CHECK(rep.lambda_end < rep.lambda_begin);
+  CHECK(solver.load_factor() == doctest::Approx(1.8 / 15.0));
+  const double r_unloaded = solver.reaction(plate.mesh.node_set("load"))[1];
+  MESSAGE("reaction " << r_loaded << " -> " << r_unloaded << " after unloading by 10%");
+  CHECK(r_unloaded < r_loaded);
+  // No point flows plastically while unloading: the histories are those of the loaded state.
+  bool same = true;
+  for (std::size_t q = 0; q < loaded.size(); ++q)
+    same =
+        same && loaded[q].eps_p == solver.states()[q].eps_p && loaded[q].Cp_inv == solver.states()[q].Cp_inv;
+  CHECK(same);
+  check_converged_state(solver, plate);
+}
