@@ -9,6 +9,7 @@ option(MELD_BUILD_TESTS "Build the meld test suite" ${PROJECT_IS_TOP_LEVEL})
 option(MELD_BUILD_EXAMPLES "Build the bundled examples" ${PROJECT_IS_TOP_LEVEL})
 option(MELD_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_TOP_LEVEL})
 option(MELD_ENABLE_OPENMP "Use OpenMP where it is found" ON)
+option(MELD_ENABLE_CHOLMOD "Offer the CHOLMOD linear solver (SuiteSparse) where it is found" ON)
 option(MELD_SANITIZE "Build tests/examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 
 # --- dependencies -------------------------------------------------------------------------------
@@ -34,6 +35,18 @@ if(MELD_ENABLE_OPENMP)
     target_compile_definitions(meld INTERFACE MELD_HAVE_OPENMP=1)
   endif()
 endif()
+
+# Optional: SuiteSparse CHOLMOD behind meld::Cholmod; silently off when it is not installed.
+set(MELD_WITH_CHOLMOD OFF)
+if(MELD_ENABLE_CHOLMOD)
+  include(meldFindCholmod)
+  if(MELD_CHOLMOD_FOUND)
+    set(MELD_WITH_CHOLMOD ON)
+    target_link_libraries(meld INTERFACE meld::cholmod)
+    target_compile_definitions(meld INTERFACE MELD_HAVE_CHOLMOD=1)
+  endif()
+endif()
+message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}")
 
 # --- private development target: warnings and sanitizers for our own binaries ----------------------
 add_library(meld_dev INTERFACE)
@@ -61,6 +74,7 @@ install(FILES
   ${CMAKE_CURRENT_BINARY_DIR}/meldConfig.cmake
   ${CMAKE_CURRENT_BINARY_DIR}/meldConfigVersion.cmake
   cmake/meldFindNanoflann.cmake
+  cmake/meldFindCholmod.cmake
   DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
 
 # --- tests, examples, benchmarks ------------------------------------------------------------------
