@@ -70,7 +70,7 @@ void patch_test(const Material& mat, bool fbar, double scale) {
                            meld::Mat<Dim>::Identity() - G)
                               .norm());
   CHECK(ferr < 1e-10);
-  MESSAGE(Dim << "D patch test (" << std::string(Material::name) << (fbar ? ", F-bar" : "")
+  MESSAGE(Dim << "D patch test (" << std::string(Material::name) << std::string(fbar ? ", F-bar" : "")
               << "): max nodal error " << err << ", max |F - (I + G)| " << ferr);
 }
 
