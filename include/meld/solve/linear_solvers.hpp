@@ -82,6 +82,42 @@ SolverStatus direct_factorize(Eigen_solver& s, PatternKey& key, const Eigen::Spa
   return s.info() == Eigen::Success ? SolverStatus::ok : SolverStatus::factorization_failed;
 }
 
+/// Shared part of the direct solvers: symbolic analysis kept while the pattern is unchanged, a
+/// copy starts without a factorisation, failures are statuses.
+template <class EigenSolver>
+class DirectSolver {
+ public:
+  DirectSolver() = default;
+  DirectSolver(const DirectSolver&) {}
+  DirectSolver& operator=(const DirectSolver&) {
+    key_ = {};
+    factored_ = false;
+    return *this;
+  }
+
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    s_.analyzePattern(K);
+    key_.set(K);
+    return SolverStatus::ok;
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    const auto st = direct_factorize(s_, key_, K);
+    factored_ = st == SolverStatus::ok;
+    return st;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
+    x = s_.solve(b);
+    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
+                                                          : SolverStatus::factorization_failed;
+  }
+
+ protected:
+  EigenSolver s_;
+  PatternKey key_;
+  bool factored_ = false;
+};
+
 }  // namespace detail
 
 /// Sparse LDL^T (Eigen SimplicialLDLT, AMD ordering): the default. Copes with the symmetric
@@ -129,41 +165,15 @@ class SimplicialLDLT {
   bool factored_ = false;
 };
 
-/// Sparse LU (Eigen SparseLU, COLAMD ordering): for the unsymmetric F-bar tangent.
-class SparseLU {
+/// Sparse LU (Eigen SparseLU, COLAMD ordering): for the unsymmetric F-bar and VCI tangents.
+class SparseLU
+    : public detail::DirectSolver<Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>>> {
  public:
   struct Params {};
   static constexpr std::string_view name = "lu";
   static constexpr bool symmetric_only = false;
   SparseLU() = default;
   explicit SparseLU(Params) {}
-  SparseLU(const SparseLU&) {}
-  SparseLU& operator=(const SparseLU&) {
-    key_ = {};
-    return *this;
-  }
-
-  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
-    s_.analyzePattern(K);
-    key_.set(K);
-    return SolverStatus::ok;
-  }
-  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
-    const auto st = detail::direct_factorize(s_, key_, K);
-    factored_ = st == SolverStatus::ok;
-    return st;
-  }
-  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
-    x = s_.solve(b);
-    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
-                                                          : SolverStatus::factorization_failed;
-  }
-
- private:
-  Eigen::SparseLU<Eigen::SparseMatrix<double>, Eigen::COLAMDOrdering<int>> s_;
-  detail::PatternKey key_;
-  bool factored_ = false;
 };
 
 /// Conjugate gradients with an incomplete-Cholesky preconditioner (Eigen IncompleteCholesky).
@@ -223,39 +233,14 @@ class ConjugateGradient {
 #if defined(MELD_HAVE_CHOLMOD)
 /// Supernodal LL^T from SuiteSparse CHOLMOD (through Eigen's CholmodSupport), when present.
 /// Positive definite only: past a limit point the factorisation fails and is reported as such.
-class Cholmod {
+class Cholmod
+    : public detail::DirectSolver<Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower>> {
  public:
   struct Params {};
   static constexpr std::string_view name = "cholmod";
   static constexpr bool symmetric_only = true;
   Cholmod() = default;
   explicit Cholmod(Params) {}
-  Cholmod(const Cholmod&) {}
-  Cholmod& operator=(const Cholmod&) {
-    key_ = {};
-    return *this;
-  }
-  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
-    s_.analyzePattern(K);
-    key_.set(K);
-    return SolverStatus::ok;
-  }
-  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
-    const auto st = detail::direct_factorize(s_, key_, K);
-    factored_ = st == SolverStatus::ok;
-    return st;
-  }
-  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
-    x = s_.solve(b);
-    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
-                                                          : SolverStatus::factorization_failed;
-  }
-
- private:
-  Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower> s_;
-  detail::PatternKey key_;
-  bool factored_ = false;
 };
 #endif
 
