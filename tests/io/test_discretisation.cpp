@@ -1,0 +1,97 @@
+// Saved discretisations (mesh, sets, zones, levels): exact round trip and file:line errors.
+
+#include <meld/io/discretisation.hpp>
+#include <meld/mesh/generators.hpp>
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <string>
+
+namespace {
+
+std::filesystem::path temp_path(const std::string& name) {
+  const auto dir = std::filesystem::temp_directory_path() / "meld_test_io";
+  std::filesystem::create_directories(dir);
+  return dir / name;
+}
+
+std::filesystem::path write_temp(const std::string& name, const std::string& text) {
+  const auto p = temp_path(name);
+  std::ofstream(p) << text;
+  return p;
+}
+
+const char* small_2d =
+    "meld-discretisation 1\n"
+    "# a single quad\n"
+    "dim 2\n"
+    "nodes 4\n"
+    "0 0\n1 0\n1 1\n0 1\n"
+    "cells 1\n"
+    "7 efg 2 0 1 2 3\n"
+    "node_set left 2\n0 3\n"
+    "face_set bottom 1\n0 0\n"
+    "end\n";
+
+}  // namespace
+
+TEST_CASE("discretisation: the plate with its sets, zones and levels survives a round trip exactly") {
+  meld::Discretisation<3> d;
+  d.mesh = meld::plate_with_hole_mesh(0);
+  d.mesh.nodes(0, 5) += 1e-4 / 3.0;  // a coordinate with all 17 digits in use
+  d.is_efg.assign(d.mesh.cells.size(), 0);
+  d.level.assign(d.mesh.cells.size(), 0);
+  for (std::size_t c = 0; c < d.is_efg.size(); c += 3) {
+    d.is_efg[c] = 1;
+    d.level[c] = static_cast<int>(c % 4);
+  }
+  const auto p = temp_path("plate.disc");
+  meld::io::write_discretisation<3>(p, d);
+  const auto r = meld::io::read_discretisation<3>(p);
+  CHECK(r.mesh.nodes == d.mesh.nodes);
+  CHECK(r.mesh.cells == d.mesh.cells);
+  CHECK(r.is_efg == d.is_efg);
+  CHECK(r.level == d.level);
+  CHECK(r.mesh.node_sets == d.mesh.node_sets);
+  CHECK(r.mesh.face_sets == d.mesh.face_sets);
+  CHECK(r.mesh.cell_sets == d.mesh.cell_sets);
+  for (meld::Index e = 0; e < d.mesh.num_cells(); ++e) CHECK(r.mesh.cell_id(e) == d.mesh.cell_id(e));
+}
+
+TEST_CASE("discretisation: a hand-written 2D file reads, and errors name the file and the line") {
+  const auto d = meld::io::read_discretisation<2>(write_temp("ok.disc", small_2d));
+  CHECK(d.mesh.num_nodes() == 4);
+  CHECK(d.mesh.cell_id(0) == 7);
+  CHECK(d.is_efg[0] == 1);
+  CHECK(d.level[0] == 2);
+  CHECK(d.mesh.node_set("left") == std::vector<meld::Index>{0, 3});
+  CHECK(d.mesh.face_set("bottom").front() == meld::CellFace{0, 0});
+
+  auto bad = [](const std::string& name, const std::string& from, const std::string& to) {
+    std::string text = small_2d;
+    text.replace(text.find(from), from.size(), to);
+    return write_temp(name, text);
+  };
+  using meld::io::read_discretisation;
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("magic.disc", "meld-discretisation 1", "gmsh 4")),
+                       doctest::Contains("magic.disc:1: not a meld discretisation"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<3>(write_temp("dim.disc", small_2d)),
+                       doctest::Contains("dim.disc:3: the file holds a 2D discretisation"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("coord.disc", "1 0\n1 1", "1 x\n1 1")),
+                       doctest::Contains("coord.disc:6: node 1: expected 2 coordinates"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("zone.disc", "7 efg", "7 mesh")),
+                       doctest::Contains("zone.disc:10: cell 0: zone must be fe or efg"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("record.disc", "node_set left", "edge_set left")),
+                       doctest::Contains("record.disc:11: unknown record 'edge_set'"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("range.disc", "0 3\nface", "0 9\nface")),
+                       doctest::Contains("range.disc:12: node_set 'left': expected 2 indices below 4"),
+                       meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("short.disc", "end\n", "")),
+                       doctest::Contains("short.disc:15: unexpected end of file"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(bad("inverted.disc", "0 1 2 3", "0 3 2 1")),
+                       doctest::Contains("inverted.disc: element 7 is inverted"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(temp_path("missing.disc")),
+                       doctest::Contains("cannot open discretisation file"), meld::Error);
+}
