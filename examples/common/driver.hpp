@@ -1,15 +1,9 @@
 #pragma once
 // Shared command line, load stepping and output of the two reference examples (DESIGN.md 10.3):
 // reaction.csv, a VTU file per step with a PVD index, reaction.svg, and one progress line per step.
+// The solver instantiations live in driver.cpp, compiled once for both examples.
 
-#include <meld/approx/maxent.hpp>
-#include <meld/approx/mls.hpp>
-#include <meld/approx/weight.hpp>
 #include <meld/core/error.hpp>
-#include <meld/hybrid_solver.hpp>
-#include <meld/io/atomic_file.hpp>
-#include <meld/io/svg_plot.hpp>
-#include <meld/io/vtu.hpp>
 #include <meld/material/j2_finite_strain.hpp>
 #include <meld/mesh/mesh.hpp>
 
@@ -32,11 +26,15 @@ struct Options {
   std::filesystem::path output;
   std::string solver = "auto";
   std::string family = "maxent";
-  bool fbar = true;
+  bool fbar = false;  // fully integrated hex8 as in the seed paper; the EFG zone relieves its locking
   bool quiet = false;
   bool vtu = true;
   bool has_efg_region = false;
-  std::array<double, 6> efg_region{};  // xmin, ymin, zmin, xmax, ymax, zmax
+  std::array<double, 6> efg_region{};    // xmin, ymin, zmin, xmax, ymax, zmax
+  double eta_bar = 25.0;                 // permissible error, percent
+  int max_level = 3;                     // refinement levels of EFG cells
+  std::filesystem::path discretisation;  // start from this saved discretisation
+  bool study = false;                    // FE only, adaptive, and each adaptive stage fixed
 };
 
 inline void usage(const char* prog, const Options& d, std::ostream& os) {
@@ -52,11 +50,21 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
       " | cholmod"
      <<
 #endif
-      "  (default auto: lu with F-bar, ldlt without)\n"
+      "  (default auto: lu, which the unsymmetric\n"
+     << "                   tangents of F-bar and of the consistently integrated EFG zone need)\n"
      << "  --efg-region xmin,ymin,zmin,xmax,ymax,zmax\n"
      << "                   elements whose centroid lies in this box start as EFG background cells\n"
      << "  --family NAME    maxent | mls, shape functions of the EFG zone (default maxent)\n"
-     << "  --no-fbar        fully integrated hex8 without F-bar (locks under plastic flow)\n"
+     << "  --eta-bar P      permissible global error in percent (default " << d.eta_bar << ")\n"
+     << "  --max-level L    refinement levels of EFG cells (default " << d.max_level << ")\n"
+     << "  --discretisation FILE\n"
+     << "                   start from a saved discretisation (an adaptive run writes one per stage,\n"
+     << "                   discretisation_step_NNN.txt); combine with --no-adapt to keep it fixed\n"
+     << "  --study          the whole study: FE only, adaptive, and every adaptive stage without\n"
+     << "                   adaptivity, one sub-directory each, all curves in study.svg\n"
+     << "  --fbar           F-bar hex8 elements against volumetric locking (default: fully integrated\n"
+     << "                   hex8, as in the seed paper, which lock under plastic flow)\n"
+     << "  --no-fbar        fully integrated hex8 (the default)\n"
      << "  --no-vtu         skip the VTU/PVD files\n"
      << "  --quiet          no progress lines\n"
      << "  --help           this text\n";
@@ -119,8 +127,22 @@ inline Options parse(int argc, char** argv, Options o) {
           meld::raise("--efg-region: the minimum must be below the maximum in every direction, got '", v,
                       "'");
       o.has_efg_region = true;
+    } else if (a == "--eta-bar") {
+      const std::string v = value(i);
+      char* stop = nullptr;
+      o.eta_bar = std::strtod(v.c_str(), &stop);
+      if (v.empty() || *stop != '\0' || !(o.eta_bar > 0.0 && o.eta_bar < 1000.0))
+        meld::raise("--eta-bar expects a percentage above 0, got '", v, "'");
+    } else if (a == "--max-level") {
+      o.max_level = integer(i, 0, 8);
+    } else if (a == "--discretisation") {
+      o.discretisation = value(i);
+    } else if (a == "--study") {
+      o.study = true;
     } else if (a == "--no-fbar") {
       o.fbar = false;
+    } else if (a == "--fbar") {
+      o.fbar = true;
     } else if (a == "--no-vtu") {
       o.vtu = false;
     } else if (a == "--quiet") {
@@ -129,9 +151,10 @@ inline Options parse(int argc, char** argv, Options o) {
       meld::raise("unknown option '", a, "' (see --help)");
     }
   }
-  if (o.solver == "auto") o.solver = o.fbar ? "lu" : "ldlt";
+  if (o.solver == "auto") o.solver = "lu";
   if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
-    meld::raise("--solver ", o.solver, ": the F-bar tangent is unsymmetric, use --solver lu (or --no-fbar)");
+    meld::raise("--solver ", o.solver,
+                ": the F-bar tangent is unsymmetric, use --solver lu (or leave F-bar off)");
   return o;
 }
 
@@ -147,111 +170,7 @@ struct Problem {
   std::string x_label, y_label;
 };
 
-struct Row {
-  int step, iterations;
-  double displacement, reaction, seconds;
-  long nodes, fe, efg;
-};
-
-template <template <int, class> class Shape, class Solver>
-int run(const Options& o, Problem& p) {
-  using Hybrid = meld::HybridSolver<3, meld::CubicSpline, Shape, meld::J2FiniteStrain, Solver>;
-  typename Hybrid::Params params;
-  params.material = p.material;
-  params.fe.fbar = o.fbar;
-  Hybrid solver(std::move(p.mesh), params);
-  if (o.has_efg_region) {
-    meld::Box<3> box;
-    box.lo = meld::Vec<3>(o.efg_region[0], o.efg_region[1], o.efg_region[2]);
-    box.hi = meld::Vec<3>(o.efg_region[3], o.efg_region[4], o.efg_region[5]);
-    if (solver.convert_region_to_efg(box) == 0)
-      meld::raise("--efg-region: no element centroid lies in the box");
-  }
-  p.boundary_conditions([&](const std::string& set, int k, double amplitude) {
-    if (amplitude == 0.0)
-      solver.fix(set, k);
-    else
-      solver.prescribe(set, k, amplitude);
-  });
-  std::filesystem::create_directories(o.output);
-  meld::io::PvdIndex pvd(o.output / (p.name + ".pvd"));
-  std::vector<Row> rows;
-  auto write_tables = [&] {
-    meld::io::AtomicFile csv(o.output / "reaction.csv");
-    csv << "step,displacement,reaction,newton_iterations,nodes,fe_elements,efg_cells,error_percent\n";
-    std::vector<double> xs{0.0}, ys{0.0};
-    for (const auto& r : rows) {
-      csv << r.step << ',' << r.displacement << ',' << r.reaction << ',' << r.iterations << ',' << r.nodes
-          << ',' << r.fe << ',' << r.efg << ",\n";
-      xs.push_back(r.displacement);
-      ys.push_back(r.reaction);
-    }
-    csv.commit();
-    meld::io::SvgPlot plot(p.name + ": reaction versus prescribed displacement", p.x_label, p.y_label);
-    plot.add_series(o.adapt ? "meld" : "meld (fixed discretisation)", xs, ys);
-    plot.write(o.output / "reaction.svg");
-  };
-  if (!o.quiet)
-    std::printf(
-        "%s: %ld nodes, %ld hex8 elements (%ld FE, %ld EFG, %s), %s, %d steps, solver %s%s\n", p.name.c_str(),
-        static_cast<long>(solver.num_nodes()), static_cast<long>(solver.mesh().num_cells()),
-        static_cast<long>(solver.num_fe_cells()), static_cast<long>(solver.num_efg_cells()), o.family.c_str(),
-        o.fbar ? "F-bar" : "full integration", o.steps, o.solver.c_str(), o.adapt ? "" : ", no adaptivity");
-  if (!o.quiet)
-    for (const auto& w : solver.warnings()) std::printf("warning: %s\n", w.c_str());
-  for (int step = 1; step <= o.steps; ++step) {
-    const auto t0 = std::chrono::steady_clock::now();
-    const double lambda = static_cast<double>(step) / o.steps;
-    const auto rep = solver.solve_to(lambda, step);
-    const double reaction = std::abs(solver.reaction(p.load_set)[p.load_component]);
-    const double disp = std::abs(lambda * p.load_amplitude);
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    rows.push_back({step, rep.iterations, disp, reaction, secs, static_cast<long>(solver.num_nodes()),
-                    static_cast<long>(solver.num_fe_cells()), static_cast<long>(solver.num_efg_cells())});
-    write_tables();
-    if (o.vtu) {
-      char name[64];
-      std::snprintf(name, sizeof name, "%s_%03d.vtu", p.name.c_str(), step);
-      solver.write_vtu(o.output / name);
-      pvd.add(disp, name);
-    }
-    if (!o.quiet)
-      std::printf(
-          "step %3d/%d  load %.5g  reaction %.6g  newton %2d  residual %.2e%s  eta -  nodes %ld  fe %ld  "
-          "efg %ld  %.2f s\n",
-          step, o.steps, disp, reaction, rep.iterations,
-          rep.last.residuals.empty() ? 0.0 : rep.last.residuals.back(),
-          rep.cutbacks ? (" (" + std::to_string(rep.cutbacks) + " cut-backs)").c_str() : "",
-          static_cast<long>(solver.num_nodes()), static_cast<long>(solver.num_fe_cells()),
-          static_cast<long>(solver.num_efg_cells()), secs);
-    std::fflush(stdout);
-  }
-  if (!o.quiet) std::printf("wrote %s\n", (o.output / "reaction.csv").string().c_str());
-  return 0;
-}
-
-template <template <int, class> class Shape>
-int run_solver(const Options& o, Problem& p) {
-  if (o.solver == "lu") return run<Shape, meld::SparseLU>(o, p);
-  if (o.solver == "cg") return run<Shape, meld::ConjugateGradient>(o, p);
-#if defined(MELD_HAVE_CHOLMOD)
-  if (o.solver == "cholmod") return run<Shape, meld::Cholmod>(o, p);
-#endif
-  return run<Shape, meld::SimplicialLDLT>(o, p);
-}
-
 /// Parse the command line and run; returns the process exit code. Errors are printed, not thrown.
-inline int main(int argc, char** argv, const Options& defaults,
-                const std::function<Problem(const Options&)>& make) {
-  try {
-    const Options o = parse(argc, argv, defaults);
-    Problem p = make(o);
-    if (o.family == "mls") return run_solver<meld::MLS>(o, p);
-    return run_solver<meld::MaxEnt>(o, p);
-  } catch (const meld::Error& e) {
-    std::cerr << argv[0] << ": error: " << e.what() << '\n';
-    return 1;
-  }
-}
+int main(int argc, char** argv, const Options& defaults, const std::function<Problem(const Options&)>& make);
 
 }  // namespace example

@@ -1,2 +1,2 @@
 add_executable(plate_with_hole main.cpp)
-target_link_libraries(plate_with_hole PRIVATE meld_dev)
+target_link_libraries(plate_with_hole PRIVATE meld_example_driver)

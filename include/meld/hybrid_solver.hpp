@@ -4,21 +4,28 @@
 /// background cells, supports, tables), its state (displacements, history per integration point)
 /// and the load-stepping loop. Each of its five template parameters is a policy (docs/design.md).
 
+#include <meld/adapt/error_estimate.hpp>
+#include <meld/adapt/refinement.hpp>
+#include <meld/adapt/transfer.hpp>
 #include <meld/assemble/assembler.hpp>
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/efg/efg_zone.hpp>
 #include <meld/geometry/box.hpp>
+#include <meld/io/discretisation.hpp>
 #include <meld/io/vtu.hpp>
+#include <meld/material/kinematics.hpp>
 #include <meld/material/stress_measures.hpp>
 #include <meld/material/tangent.hpp>
+#include <meld/mesh/locate.hpp>
 #include <meld/mesh/mesh.hpp>
 #include <meld/solve/linear_solvers.hpp>
 #include <meld/solve/static_solver.hpp>
 
 #include <Eigen/Geometry>
 
+#include <chrono>
 #include <filesystem>
 #include <functional>
 #include <memory>
@@ -36,6 +43,48 @@ struct PointFields {
   Eigen::VectorXd eps_p;      ///< effective plastic strain
   Eigen::VectorXd von_mises;  ///< von Mises equivalent of the Cauchy stress
   std::vector<Mat<3>> tau;    ///< Kirchhoff stress
+};
+
+/// What happens after the discretisation changed in a step.
+enum class AfterAdaptation {
+  equilibrate,  ///< transfer the converged state, restore equilibrium at the same load factor
+  resolve,      ///< transfer the state of the start of the step and solve the step again
+};
+
+/// What one adaptation (conversion, refinement, closure, transfer, equilibrium) did.
+struct AdaptReport {
+  bool changed = false;
+  Index converted = 0;          ///< marked FE elements made EFG cells
+  Index closure_converted = 0;  ///< FE elements converted because they had hanging nodes
+  Index refined = 0;            ///< EFG cells split into 2^Dim children
+  Index nodes_added = 0;
+  Index skipped = 0;  ///< marked cells left alone because of the refinement limits
+  TransferReport transfer;
+  StepReport equilibrium;  ///< the Newton iterations that restored equilibrium (or re-solved the step)
+  /// Equilibrium could not be restored on the new discretisation (nor the step re-solved): the
+  /// previous discretisation and its converged state were reinstated; `failure` says why.
+  bool rejected = false;
+  std::string failure;
+};
+
+/// A load step of the adaptive procedure (DESIGN.md section 1).
+struct AdaptiveStepReport {
+  StepReport solve;  ///< the step on the discretisation it started with
+  bool estimated = false;
+  double eta = 0.0;  ///< global relative error of the step, percent (if estimated)
+  Index marked = 0;
+  AdaptReport adapt;
+  int iterations() const { return solve.iterations + adapt.equilibrium.iterations; }
+};
+
+/// Wall-clock split of a run (seconds), for the benchmarks of docs/benchmarks.md.
+struct HybridTimings {
+  double tables = 0.0;      ///< Voronoi, supports, shape-function tables, VCI, sparsity pattern
+  double assembly = 0.0;    ///< residual and tangent assembly
+  double linear = 0.0;      ///< factorisations and solves
+  double estimation = 0.0;  ///< error estimation and marking
+  double refinement = 0.0;  ///< conversion, refinement, closure
+  double transfer = 0.0;    ///< history and displacement transfer
 };
 
 /// Adaptive coupled FE-EFG solver.
@@ -86,6 +135,14 @@ class HybridSolver {
       /// default when the linear solver handles unsymmetric matrices (meld::apply_vci).
       bool vci = !Solver::symmetric_only;
     } efg{};
+    struct Adapt {
+      bool enabled = true;  ///< advance() estimates, marks, converts and refines after each step
+      ErrorParams error{};  ///< eta_bar (25 %), d_max^p (1.1), recovery and fit options
+      RefinementLimits limits{};
+      AfterAdaptation after = AfterAdaptation::equilibrate;
+      /// Adaptation rounds per step (each: estimate, adapt, equilibrium); 1 as in DESIGN.md 1.
+      int rounds = 1;
+    } adapt{};
   };
 
   explicit HybridSolver(Mesh<Dim> mesh, Params params = {})
@@ -98,7 +155,18 @@ class HybridSolver {
     levels_.assign(static_cast<std::size_t>(mesh_.num_cells()), 0);
   }
 
+  /// Start from a saved discretisation (an adaptive stage written by discretisation()).
+  explicit HybridSolver(Discretisation<Dim> d, Params params = {})
+      : HybridSolver(std::move(d.mesh), std::move(params)) {
+    if (d.is_efg.size() != zones_.size() || d.level.size() != zones_.size())
+      raise("HybridSolver: the discretisation needs one zone flag and one level per cell");
+    for (std::size_t c = 0; c < zones_.size(); ++c) zones_[c] = d.is_efg[c] ? Zone::efg : Zone::fe;
+    levels_ = std::move(d.level);
+  }
+
   const Params& params() const { return params_; }
+  /// The current discretisation (mesh with its sets, zones, levels), e.g. to save an adaptive stage.
+  Discretisation<Dim> discretisation() const { return {mesh_, efg_flags(), levels_}; }
   const Mesh<Dim>& mesh() const { return mesh_; }
   Index num_nodes() const { return mesh_.num_nodes(); }
   Index num_fe_cells() const {
@@ -154,7 +222,243 @@ class HybridSolver {
   /// Solve for equilibrium at load factor `lambda` (the `step`-th step, for messages).
   StepReport solve_to(double lambda, int step) {
     ensure_engine();
+    u_begin_ = engine_->displacement();
+    states_begin_ = engine_->states();
+    lambda_begin_ = engine_->load_factor();
     return engine_->advance(lambda, step);
+  }
+
+  /// One step of the adaptive procedure: solve to `lambda`; then, if params.adapt.enabled,
+  /// estimate the error of the step and, where `eta > eta_bar`, convert the marked FE elements,
+  /// refine the marked EFG cells, close, transfer the history and restore equilibrium
+  /// (params.adapt.after). With adaptivity off the error is still estimated (for the report)
+  /// when `estimate` is true.
+  AdaptiveStepReport advance(double lambda, int step, bool estimate = true) {
+    AdaptiveStepReport r;
+    r.solve = solve_to(lambda, step);
+    if (!params_.adapt.enabled && !estimate) return r;
+    for (int round = 0; round < std::max(1, params_.adapt.rounds); ++round) {
+      const auto est = estimate_error();
+      if (round == 0) {
+        r.estimated = true;
+        r.eta = est.eta;
+        r.marked = static_cast<Index>(est.marked.size());
+      }
+      if (!params_.adapt.enabled || est.marked.empty()) break;
+      auto a = adapt(est, step);
+      r.adapt.changed = r.adapt.changed || a.changed;
+      r.adapt.converted += a.converted;
+      r.adapt.closure_converted += a.closure_converted;
+      r.adapt.refined += a.refined;
+      r.adapt.nodes_added += a.nodes_added;
+      r.adapt.skipped += a.skipped;
+      r.adapt.transfer = a.transfer;
+      r.adapt.equilibrium.iterations += a.equilibrium.iterations;
+      r.adapt.equilibrium.cutbacks += a.equilibrium.cutbacks;
+      r.adapt.equilibrium.last = a.equilibrium.last;
+      if (a.rejected) {
+        r.adapt.rejected = true;
+        r.adapt.failure = a.failure;
+      }
+      if (!a.changed) break;
+    }
+    return r;
+  }
+
+  /// The incremental energy-norm error of the last step (from the state at its start to now),
+  /// per cell, with the marking of DESIGN.md section 7.
+  ErrorEstimate estimate_error() const {
+    ensure_engine();
+    const auto t0 = std::chrono::steady_clock::now();
+    const auto& u = engine_->displacement();
+    const Eigen::VectorXd un = u_begin_.size() == u.size() ? u_begin_ : Eigen::VectorXd::Zero(u.size());
+    const auto& st = engine_->states();
+    const auto& as = engine_->assembler();
+    const Index n = points_.size();
+    Eigen::MatrixXd tau(n, 6), deps(n, 6);
+    const auto nn = static_cast<std::int64_t>(n);
+    bool ok = true;
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel for schedule(static) reduction(&& : ok)
+#endif
+    for (std::int64_t i = 0; i < nn; ++i) {
+      const auto q = static_cast<Index>(i);
+      const Mat<3> F = embed_deformation_gradient<Dim>(as.material_deformation_gradient(q, u));
+      const Mat<3> Fn = embed_deformation_gradient<Dim>(as.material_deformation_gradient(q, un));
+      MaterialResponse resp;
+      State s = st[static_cast<std::size_t>(q)], s2 = s;
+      ok = material_.update(F, s, s2, resp, Tangent::skip) == MaterialStatus::ok && ok;
+      tau.row(q) = symmetric_components(resp.tau).transpose();
+      deps.row(q) = symmetric_components(incremental_log_strain(Fn, F)).transpose();
+    }
+    if (!ok) raise("error estimation: a material point of the converged state failed to evaluate");
+    auto est = meld::estimate_error<Dim>(mesh_, efg_flags(), *efg_, family_, points_, tau, deps,
+                                         params_.adapt.error);
+    timings_.estimation += seconds_since(t0);
+    return est;
+  }
+
+  /// Change the discretisation as `est` marks it (FE elements -> EFG cells, EFG cells refined,
+  /// closure), transfer displacements and history, and restore equilibrium at the current load
+  /// factor (or re-solve the step, params.adapt.after). `step` names the step in messages.
+  AdaptReport adapt(const ErrorEstimate& est, int step) {
+    ensure_engine();
+    AdaptReport rep;
+    if (est.marked.empty()) return rep;
+    auto t0 = std::chrono::steady_clock::now();
+    std::vector<char> is_efg = efg_flags();
+    std::vector<Index> refine;
+    for (Index c : est.marked) {
+      if (c < 0 || c >= mesh_.num_cells()) raise("adapt: marked cell ", c, " does not exist");
+      if (is_efg[static_cast<std::size_t>(c)]) {
+        refine.push_back(c);
+      } else {
+        is_efg[static_cast<std::size_t>(c)] = 1;
+        ++rep.converted;
+      }
+    }
+    const Index old_nodes = mesh_.num_nodes();
+    // What is needed to reinstate this discretisation if the new one cannot be equilibrated.
+    Mesh<Dim> mesh_before = mesh_;
+    const std::vector<Zone> zones_before = zones_;
+    const std::vector<int> levels_before = levels_;
+    const std::vector<Dirichlet<Dim>> bcs_before = bcs_;
+    const Eigen::VectorXd u_before = engine_->displacement(), u_begin_before = u_begin_;
+    const std::vector<State> states_before = engine_->states(), states_begin_before = states_begin_;
+    const double lambda_now = engine_->load_factor(), lambda_begin_before = lambda_begin_;
+    const auto rr = refine_cells<Dim>(mesh_, is_efg, levels_, refine, params_.adapt.limits);
+    rep.refined = rr.cells_refined;
+    rep.closure_converted = rr.cells_converted;
+    rep.nodes_added = rr.nodes_added;
+    rep.skipped = rr.skipped_level + rr.skipped_nodes;
+    rep.changed = rep.converted > 0 || rep.refined > 0 || rep.closure_converted > 0;
+    timings_.refinement += seconds_since(t0);
+    if (!rep.changed) return rep;
+    try {
+      t0 = std::chrono::steady_clock::now();
+      zones_.resize(is_efg.size());
+      for (std::size_t c = 0; c < is_efg.size(); ++c) zones_[c] = is_efg[c] ? Zone::efg : Zone::fe;
+      // New nodes lie in refined EFG cells: they take the old approximation there, of the current
+      // state and of the state at the start of the step (the fallback below re-solves the step).
+      const bool resolve = params_.adapt.after == AfterAdaptation::resolve;
+      auto extend = [&](const Eigen::VectorXd& u_old) {
+        Eigen::VectorXd u_new = Eigen::VectorXd::Zero(mesh_.num_nodes() * Dim);
+        u_new.head(old_nodes * Dim) = u_old;
+        for (Index I = old_nodes; I < mesh_.num_nodes(); ++I)
+          u_new.template segment<Dim>(I * Dim) = efg_value(mesh_.nodes.col(I), u_old);
+        return u_new;
+      };
+      const Eigen::VectorXd u_end = resolve ? Eigen::VectorXd() : extend(engine_->displacement());
+      const Eigen::VectorXd u_start =
+          extend(u_begin_.size() ? u_begin_ : Eigen::VectorXd::Zero(old_nodes * Dim));
+      PointMatrix<Dim> old_X(Dim, points_.size());
+      for (Index q = 0; q < points_.size(); ++q) old_X.col(q) = points_.X[static_cast<std::size_t>(q)];
+      const std::vector<State> old_end = engine_->states(),
+                               old_start = states_begin_.empty() ? old_end : states_begin_;
+      const double lambda = engine_->load_factor(), lambda_begin = lambda_begin_;
+      const NewtonParams newton = engine_->newton_params();
+      const SolverTimings engine_time = engine_->timings();
+      timings_.transfer += seconds_since(t0);
+      // Node sets may have gained nodes: refresh the boundary conditions, then rebuild.
+      for (auto& bc : bcs_)
+        if (const auto it = mesh_.node_sets.find(bc.name); it != mesh_.node_sets.end()) bc.nodes = it->second;
+      carried_time_.assembly += engine_time.assembly;
+      carried_time_.linear += engine_time.factorization + engine_time.solve;
+      engine_.reset();
+      locator_.reset();
+      build_discretisation();
+      engine_->newton_params() = newton;
+      const double size = (mesh_.nodes.rowwise().maxCoeff() - mesh_.nodes.rowwise().minCoeff()).norm();
+      auto transfer = [&](const Eigen::VectorXd& u_new, const std::vector<State>& old_states) {
+        const auto t1 = std::chrono::steady_clock::now();
+        std::vector<Mat<3>> F(static_cast<std::size_t>(points_.size()));
+        for (Index q = 0; q < points_.size(); ++q)
+          F[static_cast<std::size_t>(q)] =
+              embed_deformation_gradient<Dim>(engine_->assembler().material_deformation_gradient(q, u_new));
+        PointMatrix<Dim> new_X(Dim, points_.size());
+        for (Index q = 0; q < points_.size(); ++q) new_X.col(q) = points_.X[static_cast<std::size_t>(q)];
+        auto states = transfer_history<Dim>(material_, old_X, std::span<const State>(old_states), new_X,
+                                            std::span<const Mat<3>>(F), 1e-10 * size, &rep.transfer);
+        timings_.transfer += seconds_since(t1);
+        return states;
+      };
+      auto resolve_step = [&] {
+        engine_->set_state(u_start, transfer(u_start, old_start), lambda_begin);
+        u_begin_ = engine_->displacement();
+        states_begin_ = engine_->states();
+        const auto r = engine_->advance(lambda, step);
+        rep.equilibrium.iterations += r.iterations;
+        rep.equilibrium.cutbacks += r.cutbacks;
+        rep.equilibrium.substeps += r.substeps;
+        rep.equilibrium.last = r.last;
+      };
+      rep.equilibrium.lambda_begin = lambda_begin;
+      rep.equilibrium.lambda_end = lambda;
+      if (resolve) {
+        resolve_step();
+        return rep;
+      }
+      // Equilibrium at the same load factor; if Newton cannot restore it from the transferred state
+      // (a large change of a plastic zone), solve the step again from its transferred start, where
+      // cut-backs are available.
+      engine_->set_state(u_end, transfer(u_end, old_end), lambda);
+      auto nr = engine_->equilibrate();
+      rep.equilibrium.iterations = nr.iterations;
+      rep.equilibrium.substeps = 1;
+      if (nr.converged) {
+        rep.equilibrium.last = std::move(nr);
+        return rep;
+      }
+      try {
+        resolve_step();
+      } catch (const Error& e) {
+        raise("step ", step, ": equilibrium at load factor ", lambda,
+              " could not be restored after the adaptation (", rep.converted + rep.closure_converted,
+              " elements converted, ", rep.refined, " cells refined): ", nr.failure,
+              "; solving the step again failed too: ", e.what());
+      }
+      return rep;
+
+    } catch (const Error& e) {
+      // Reinstate the previous discretisation and its converged state (the tables are rebuilt
+      // deterministically, so the state fits them exactly).
+      mesh_ = std::move(mesh_before);
+      zones_ = zones_before;
+      levels_ = levels_before;
+      bcs_ = bcs_before;
+      if (engine_) {
+        carried_time_.assembly += engine_->timings().assembly;
+        carried_time_.linear += engine_->timings().factorization + engine_->timings().solve;
+      }
+      const NewtonParams newton = engine_ ? engine_->newton_params() : params_.newton;
+      engine_.reset();
+      locator_.reset();
+      build_discretisation();
+      engine_->newton_params() = newton;
+      engine_->set_state(u_before, states_before, lambda_now);
+      engine_->equilibrate();
+      u_begin_ = u_begin_before;
+      states_begin_ = states_begin_before;
+      lambda_begin_ = lambda_begin_before;
+      AdaptReport rejected;
+      rejected.rejected = true;
+      rejected.failure = e.what();
+      rejected.skipped = static_cast<Index>(est.marked.size());
+      return rejected;
+    }
+  }
+
+  /// Wall-clock split of the run so far.
+  HybridTimings timings() const {
+    HybridTimings t = timings_;
+    if (engine_) {
+      t.assembly = carried_time_.assembly + engine_->timings().assembly;
+      t.linear = carried_time_.linear + engine_->timings().factorization + engine_->timings().solve;
+    } else {
+      t.assembly = carried_time_.assembly;
+      t.linear = carried_time_.linear;
+    }
+    return t;
   }
 
   double load_factor() const { return engine_ ? engine_->load_factor() : 0.0; }
@@ -221,34 +525,8 @@ class HybridSolver {
 
   /// The cell containing reference position `x` and the reference coordinates there, or -1.
   std::pair<Index, Vec<Dim>> locate(const Vec<Dim>& x) const {
-    if (centroid_tree_.empty()) {
-      PointMatrix<Dim> C(Dim, mesh_.num_cells());
-      for (Index c = 0; c < mesh_.num_cells(); ++c) C.col(c) = mesh_.centroid(c);
-      centroid_tree_.build(std::move(C));
-    }
-    std::vector<Neighbour> near;
-    centroid_tree_.nearest(x, static_cast<int>(std::min<Index>(16, mesh_.num_cells())), near);
-    for (const auto& h : near) {
-      const auto Xe = mesh_.cell_coordinates(h.index);
-      Vec<Dim> xi = Vec<Dim>::Zero();
-      Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
-      Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
-      bool ok = false;
-      for (int it = 0; it < 30; ++it) {  // Newton on the isoparametric map
-        reference_shape<Dim>(xi, N, dN);
-        const Vec<Dim> r = Xe * N - x;
-        const Mat<Dim> J = Xe * dN.transpose();
-        const Vec<Dim> dxi = J.partialPivLu().solve(r);
-        xi -= dxi;
-        if (!xi.allFinite() || xi.cwiseAbs().maxCoeff() > 10.0) break;
-        if (dxi.norm() < 1e-13) {
-          ok = true;
-          break;
-        }
-      }
-      if (ok && xi.cwiseAbs().maxCoeff() <= 1.0 + 1e-9) return {h.index, xi};
-    }
-    return {-1, Vec<Dim>::Zero()};
+    if (!locator_) locator_ = std::make_unique<CellLocator<Dim>>(mesh_);
+    return locator_->locate(x);
   }
 
   /// Effective plastic strain, von Mises stress and Kirchhoff stress at every integration point.
@@ -315,11 +593,39 @@ class HybridSolver {
   }
 
  private:
+  static double seconds_since(std::chrono::steady_clock::time_point t0) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  }
+
+  std::vector<char> efg_flags() const {
+    std::vector<char> f(zones_.size());
+    for (std::size_t c = 0; c < zones_.size(); ++c) f[c] = zones_[c] == Zone::efg;
+    return f;
+  }
+
   Vec<Dim> efg_value(const Vec<Dim>& x, const Eigen::VectorXd& u) const {
     Support<Dim> s;
     ShapeValues<Dim> v;
     efg_->query(x, s);
-    const auto st = family_.evaluate_values(x, s.X(), s.d(), v);
+    auto st = family_.evaluate_values(x, s.X(), s.d(), v);
+    // A point that is not an integration point (a new node of a refined cell) may lie outside the
+    // convex hull of its support where the supports are small: gather the nodes of wider supports.
+    for (double grow = 1.25; st != ShapeStatus::converged && grow < 2.5; grow *= 1.25) {
+      std::vector<Neighbour> near, in;
+      efg_->tree().radius_query(x, grow * efg_->supports().max_radius(), near);
+      for (const auto& h : near)
+        if (std::sqrt(h.dist2) < grow * efg_->supports().radii()[h.index]) in.push_back(h);
+      std::sort(in.begin(), in.end(),
+                [](const Neighbour& a, const Neighbour& b) { return a.index < b.index; });
+      s.resize(static_cast<int>(in.size()));
+      for (int a = 0; a < s.n; ++a) {
+        const Index l = in[static_cast<std::size_t>(a)].index;
+        s.nodes[static_cast<std::size_t>(a)] = efg_->nodes()[static_cast<std::size_t>(l)];
+        s.X_.col(a) = efg_->tree().point(l);
+        s.d_[a] = grow * efg_->supports().radii()[l];
+      }
+      st = family_.evaluate_values(x, s.X(), s.d(), v);
+    }
     if (st != ShapeStatus::converged)
       raise("EFG approximation at (", x.transpose(), "): shape-function status ", to_string(st), " with ",
             s.n, " support nodes");
@@ -344,6 +650,7 @@ class HybridSolver {
   }
 
   void build_discretisation() {
+    const auto t0 = std::chrono::steady_clock::now();
     points_ = {};
     centres_ = {};
     std::vector<Index> fe, efg;
@@ -373,6 +680,7 @@ class HybridSolver {
     engine_ = std::make_unique<Engine>(points_, params_.fe.fbar ? &centres_ : nullptr,
                                        make_dof_map<Dim>(mesh_.num_nodes(), bcs_), bcs_, mesh_.nodes,
                                        material_, Solver(params_.solver), params_.newton);
+    timings_.tables += seconds_since(t0);
   }
 
   // DESIGN 5: essential conditions on nodal values are exact on an EFG face only if the face lies on
@@ -437,8 +745,13 @@ class HybridSolver {
   PointTable<Dim> points_, centres_;
   std::unique_ptr<EfgZone<Dim>> efg_;
   std::vector<std::string> warnings_;
-  mutable KdTree<Dim> centroid_tree_;
+  mutable std::unique_ptr<CellLocator<Dim>> locator_;
   std::unique_ptr<Engine> engine_;
+  Eigen::VectorXd u_begin_;
+  std::vector<State> states_begin_;
+  double lambda_begin_ = 0.0;
+  mutable HybridTimings timings_;
+  HybridTimings carried_time_;  // assembly and solver time of engines replaced by adaptations
 };
 
 }  // namespace meld

@@ -20,3 +20,5 @@ foreach(h ${headers})
 endforeach()
 add_library(meld_header_check OBJECT ${sources})
 target_link_libraries(meld_header_check PRIVATE meld_dev)
+# Only whether each header compiles on its own matters here: no optimisation.
+target_compile_options(meld_header_check PRIVATE -O0)

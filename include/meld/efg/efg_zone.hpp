@@ -14,6 +14,7 @@
 #include <meld/geometry/box.hpp>
 #include <meld/geometry/kdtree.hpp>
 #include <meld/geometry/voronoi.hpp>
+#include <meld/mesh/locate.hpp>
 #include <meld/mesh/mesh.hpp>
 
 #include <Eigen/Geometry>
@@ -299,6 +300,20 @@ bool apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, EfgZone<D
   std::sort(faces.begin(), faces.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
   Support<Dim> s;
   ShapeValues<Dim> v;
+  // After refinement, a face of an EFG cell may lie against the finer (or coarser) faces of its
+  // neighbour instead of matching one: not a boundary, although no face matches it. A probe just
+  // outside its centre tells: it lands in another cell unless the face is on the zone's boundary.
+  const CellLocator<Dim> locator(mesh);
+  auto against_a_cell = [&](const CellFace& cf) {
+    const auto fc = face_corners<Dim>(cf.face);
+    const auto Xe = mesh.cell_coordinates(cf.cell);
+    Vec<Dim> centre = Vec<Dim>::Zero();
+    for (int a : fc) centre += Xe.col(a);
+    centre /= static_cast<double>(fc.size());
+    const Vec<Dim> inward = Xe.rowwise().mean() - centre;
+    const auto [other, xi] = locator.locate(centre - 1e-6 * inward, 0.0);
+    return other >= 0 && other != cf.cell;
+  };
   for (std::size_t i = 0; i < faces.size();) {
     std::size_t j = i;
     int n_efg = 0;
@@ -312,8 +327,10 @@ bool apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, EfgZone<D
         has_fe = true;
       }
     }
+    const bool unmatched = j - i == 1;
     i = j;
-    if (n_efg != 1) continue;  // interior of the EFG zone, or no EFG cell at all
+    if (n_efg != 1) continue;                        // interior of the EFG zone, or no EFG cell at all
+    if (unmatched && against_a_cell(own)) continue;  // a non-conforming interior face
     const auto fc = face_corners<Dim>(own.face);
     Eigen::Matrix<double, Dim, corners_per_face<Dim>> Xf;
     std::array<Index, corners_per_face<Dim>> ids;

@@ -11,6 +11,7 @@
 #include <meld/core/error.hpp>
 #include <meld/solve/linear_solvers.hpp>
 
+#include <chrono>
 #include <cmath>
 #include <functional>
 #include <string>
@@ -70,6 +71,14 @@ struct StepReport {
   NewtonReport last;  ///< the final sub-step's Newton history
 };
 
+/// Wall-clock seconds spent in the parts of the Newton iterations (accumulated).
+struct SolverTimings {
+  double assembly = 0.0;       ///< residual and tangent assembly (material updates included)
+  double factorization = 0.0;  ///< numerical factorisation of the tangent
+  double solve = 0.0;          ///< triangular solves / iterations of the linear solver
+  Index factorizations = 0;
+};
+
 /// Load stepping on one discretisation.
 template <int Dim, ConstitutiveModel Material, LinearSolver Solver>
 class StaticSolver {
@@ -108,6 +117,7 @@ class StaticSolver {
   Solver& linear_solver() { return solver_; }
   double load_factor() const { return lambda_; }
   NewtonParams& newton_params() { return params_; }
+  const SolverTimings& timings() const { return timings_; }
 
   /// Replace the converged state (used by history transfer after a change of discretisation).
   void set_state(Eigen::VectorXd u, std::vector<State> states, double lambda) {
@@ -124,6 +134,22 @@ class StaticSolver {
     Vec<Dim> r = Vec<Dim>::Zero();
     for (Index I : nodes) r += f_int_.template segment<Dim>(I * Dim);
     return r;
+  }
+
+  /// Restore equilibrium at the current load factor (after a change of discretisation and a
+  /// history transfer, set_state): Newton iterations with the prescribed values of the current load
+  /// factor. On failure the state set before is kept and the report says why.
+  NewtonReport equilibrate() {
+    NewtonReport nr = newton(lambda_);
+    if (nr.converged) {
+      state_ = trial_;
+    } else {
+      u_ = u_converged_;
+      trial_ = state_;
+      assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+      trial_ = state_;
+    }
+    return nr;
   }
 
   /// Advance the load factor to `lambda_target` (up or down: unloading is a step like any other),
@@ -185,8 +211,16 @@ class StaticSolver {
     int searches = 0;
     for (int it = 0; it <= params_.max_iterations; ++it) {
       const bool predictor = it == 0;
+      auto clock = std::chrono::steady_clock::now();
+      const auto lap = [&clock] {
+        const auto now = std::chrono::steady_clock::now();
+        const double dt = std::chrono::duration<double>(now - clock).count();
+        clock = now;
+        return dt;
+      };
       const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute,
                                           predictor ? &du_c : nullptr, predictor ? &kdu : nullptr);
+      timings_.assembly += lap();
       // Line search on the last correction: back off when a material point fails, and (Crisfield's
       // energy line search) when the residual along the correction has not dropped enough,
       // G(s) = step . r(u_base + s step) against G(0).
@@ -258,11 +292,17 @@ class StaticSolver {
       } else {
         rhs -= kdu;
       }
-      if (auto st = solver_.factorize(assembler_->matrix()); st != SolverStatus::ok) {
-        r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(st));
+      lap();
+      const auto fst = solver_.factorize(assembler_->matrix());
+      timings_.factorization += lap();
+      ++timings_.factorizations;
+      if (fst != SolverStatus::ok) {
+        r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(fst));
         return r;
       }
-      if (auto st = solver_.solve(rhs, du); st != SolverStatus::ok) {
+      const auto sst = solver_.solve(rhs, du);
+      timings_.solve += lap();
+      if (auto st = sst; st != SolverStatus::ok) {
         r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(st));
         return r;
       }
@@ -300,6 +340,7 @@ class StaticSolver {
   Eigen::VectorXd u_, u_converged_, f_int_;
   std::vector<State> state_, trial_;
   double lambda_ = 0.0;
+  SolverTimings timings_;
 };
 
 /// A DOF map with every DOF of the boundary conditions constrained.

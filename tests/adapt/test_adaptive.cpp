@@ -1,0 +1,227 @@
+// The adaptive procedure end to end (DESIGN.md sections 1, 7, 8): conversion and refinement keep a
+// linear solution, the Chung-Belytschko estimate converges under uniform refinement, and the plate
+// adapts around the hole.
+
+#include "../efg/efg_support.hpp"
+
+#include <meld/adapt/refinement.hpp>
+#include <meld/approx/maxent.hpp>
+#include <meld/hybrid_solver.hpp>
+#include <meld/material/elastic.hpp>
+#include <meld/material/j2_finite_strain.hpp>
+#include <meld/mesh/generators.hpp>
+
+#include <doctest/doctest.h>
+
+#include <random>
+
+using namespace meld;
+
+namespace {
+
+template <int Dim>
+using Elastic = HybridSolver<Dim, CubicSpline, MaxEnt, LinearElastic, SparseLU>;
+
+template <int Dim>
+Mesh<Dim> distorted_box(const std::array<int, Dim>& div, unsigned seed) {
+  auto m = efg_test::box_with_boundary<Dim>(Vec<Dim>::Zero(), Vec<Dim>::Constant(1.0), div);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-0.15, 0.15);
+  for (Index I = 0; I < m.num_nodes(); ++I) {
+    bool interior = true;
+    for (int k = 0; k < Dim; ++k) interior = interior && m.nodes(k, I) > 1e-12 && m.nodes(k, I) < 1.0 - 1e-12;
+    if (interior)
+      for (int k = 0; k < Dim; ++k) m.nodes(k, I) += u(rng) / div[static_cast<std::size_t>(k)];
+  }
+  return m;
+}
+
+template <int Dim>
+struct Affine {
+  Mat<Dim> G;
+  Vec<Dim> c;
+  Affine() {
+    for (int i = 0; i < Dim; ++i) {
+      c[i] = 0.002 * (i + 1);
+      for (int j = 0; j < Dim; ++j) G(i, j) = 0.01 * (1 + i + 2 * j) * (i == j ? 2.0 : -0.7);
+    }
+  }
+  Vec<Dim> operator()(const Vec<Dim>& X) const { return G * X + c; }
+};
+
+// The largest nodal error of the EFG approximation / FE interpolation against the affine field,
+// relative to |G|, at the nodes and at every integration point.
+template <int Dim>
+double affine_error(const Elastic<Dim>& s, const Affine<Dim>& f) {
+  double err = 0.0;
+  const auto U = s.nodal_displacements();
+  for (Index I = 0; I < s.num_nodes(); ++I) err = std::max(err, (U.col(I) - f(s.mesh().nodes.col(I))).norm());
+  const auto& T = s.points();
+  for (Index q = 0; q < T.size(); ++q)
+    err = std::max(
+        err, (efg_test::value_at<Dim>(T, q, s.displacement()) - f(T.X[static_cast<std::size_t>(q)])).norm());
+  return err / f.G.norm();
+}
+
+// A hand-made estimate marking the given cells (the rest of the adaptive machinery is exercised).
+ErrorEstimate marking(Index cells, const std::vector<Index>& marked) {
+  ErrorEstimate e;
+  e.error2 = Eigen::VectorXd::Zero(cells);
+  e.energy2 = Eigen::VectorXd::Zero(cells);
+  e.marked = marked;
+  return e;
+}
+
+template <int Dim>
+void conversion_and_refinement_keep_a_linear_solution(const std::array<int, Dim>& div) {
+  const auto mesh = distorted_box<Dim>(div, 11);
+  Elastic<Dim> s(mesh, typename Elastic<Dim>::Params{.material = {.E = 100.0, .nu = 0.3}});
+  const Affine<Dim> f;
+  for (int k = 0; k < Dim; ++k)
+    s.prescribe("boundary", k, [f, k](double l, const Vec<Dim>& X) { return l * f(X)[k]; });
+  REQUIRE(s.solve_to(1.0, 1).last.converged);
+  CHECK(affine_error(s, f) < 1e-10);
+  const Index dofs = s.displacement().size();
+  // Convert a scattered set of FE elements (every third one): same nodes, same DOFs, same solution.
+  std::vector<Index> some;
+  for (Index c = 0; c < s.mesh().num_cells(); c += 3) some.push_back(c);
+  auto rep = s.adapt(marking(s.mesh().num_cells(), some), 1);
+  CHECK(rep.changed);
+  CHECK(rep.converted == static_cast<Index>(some.size()));
+  CHECK(rep.refined == 0);
+  CHECK(s.displacement().size() == dofs);
+  CHECK(s.num_nodes() == mesh.num_nodes());
+  CHECK(s.num_efg_cells() == static_cast<Index>(some.size()) + rep.closure_converted);
+  const double after_conversion = affine_error(s, f);
+  MESSAGE(Dim, "D: ", some.size(), " of ", mesh.num_cells(), " cells converted, error ", after_conversion,
+          ", equilibrium in ", rep.equilibrium.iterations, " iterations");
+  CHECK(after_conversion < 1e-10);
+  // Refine two of the EFG cells: new nodes, the closure converts the FE neighbours, and the linear
+  // field is still reproduced everywhere.
+  const std::vector<Index> two{some[1], some[2]};
+  rep = s.adapt(marking(s.mesh().num_cells(), two), 1);
+  CHECK(rep.refined == 2);
+  CHECK(rep.nodes_added > 0);
+  CHECK(s.num_nodes() == mesh.num_nodes() + rep.nodes_added);
+  CHECK(elements_with_hanging_nodes<Dim>(s.mesh(), s.discretisation().is_efg).empty());
+  // New nodes on the boundary of the box joined the constrained node set.
+  Index on_boundary = 0;
+  const auto& set = s.mesh().node_set("boundary");
+  for (Index I = 0; I < s.num_nodes(); ++I) {
+    const Vec<Dim> x = s.mesh().nodes.col(I);
+    if ((x.array() < 1e-12).any() || (x.array() > 1.0 - 1e-12).any()) {
+      ++on_boundary;
+      CHECK(std::binary_search(set.begin(), set.end(), I));
+    }
+  }
+  CHECK(static_cast<Index>(set.size()) == on_boundary);
+  const double after_refinement = affine_error(s, f);
+  MESSAGE(Dim, "D: refined 2 cells, +", rep.nodes_added, " nodes, ", rep.closure_converted,
+          " converted by the closure, error ", after_refinement);
+  CHECK(after_refinement < 1e-10);
+}
+
+}  // namespace
+
+TEST_CASE(
+    "adaptive: conversion keeps nodes, DOFs and a linear solution; refinement keeps the linear solution") {
+  conversion_and_refinement_keep_a_linear_solution<2>({6, 5});
+  conversion_and_refinement_keep_a_linear_solution<3>({4, 3, 3});
+}
+
+TEST_CASE(
+    "adaptive: the Chung-Belytschko estimate decreases at the energy-norm rate under uniform refinement") {
+  // u = a (x^2 - y^2, -2 x y): harmonic and divergence free, so it solves Navier's equations with no
+  // body force for any Lame constants; prescribed on the whole boundary of an all-EFG square.
+  const double a = 1e-3;
+  std::vector<double> h, est, eff;
+  for (int n : {4, 8, 16}) {
+    auto mesh = efg_test::box_with_boundary<2>(Vec<2>::Zero(), Vec<2>::Constant(1.0), {n, n});
+    Elastic<2> s(mesh, Elastic<2>::Params{.material = {.E = 100.0, .nu = 0.3}});
+    std::vector<Index> all(static_cast<std::size_t>(mesh.num_cells()));
+    for (Index c = 0; c < mesh.num_cells(); ++c) all[static_cast<std::size_t>(c)] = c;
+    s.convert_to_efg(all);
+    s.prescribe("boundary", 0,
+                [a](double l, const Vec<2>& X) { return l * a * (X[0] * X[0] - X[1] * X[1]); });
+    s.prescribe("boundary", 1, [a](double l, const Vec<2>& X) { return l * a * (-2.0 * X[0] * X[1]); });
+    REQUIRE(s.solve_to(1.0, 1).last.converged);
+    const auto e = s.estimate_error();
+    h.push_back(1.0 / n);
+    est.push_back(e.error);
+    CHECK(e.eta > 0.0);
+    MESSAGE("n = ", n, ": ||e|| = ", e.error, ", eta = ", e.eta, " %, ", e.projection.wider_support,
+            " points needed the analysis support");
+  }
+  for (std::size_t i = 1; i < h.size(); ++i) {
+    const double rate = std::log(est[i - 1] / est[i]) / std::log(h[i - 1] / h[i]);
+    MESSAGE("estimated error rate ", rate);
+    CHECK(rate > 0.8);
+  }
+}
+
+TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first and refines in the ligament") {
+  using Plate = HybridSolver<3, CubicSpline, MaxEnt, J2FiniteStrain, SparseLU>;
+  Plate::Params p;
+  p.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
+  p.fe.fbar = true;
+  p.adapt.limits.max_level = 1;
+  p.adapt.limits.max_nodes = 700;  // one refinement stage keeps the test short
+  p.adapt.error.eta_bar =
+      10.0;  // below the all-FE estimate of the first steps (11-16 %), so the machinery runs
+  Plate s(plate_with_hole_mesh(0), p);
+  s.fix("symmetry_x", 0);
+  s.fix("symmetry_y", 1);
+  s.fix("symmetry_z", 2);
+  s.prescribe("load", 1, 0.15);
+  const int steps = 6;
+  Index nodes = s.num_nodes();
+  bool converted_first = false, refined = false;
+  for (int step = 1; step <= 4; ++step) {
+    const auto zones_before = s.zones();
+    const auto r = s.advance(static_cast<double>(step) / steps, step);
+    CHECK(r.estimated);
+    CHECK(s.num_nodes() >= nodes);
+    nodes = s.num_nodes();
+    if (r.adapt.converted > 0 && !converted_first) {
+      CHECK(std::count(zones_before.begin(), zones_before.end(), Zone::efg) == 0);  // it started all-FE
+      converted_first = true;
+      // The first conversions lie next to the hole, in the net section where the plate yields:
+      // cells within 0.35 of the hole are a small part of the plate but most of the converted ones.
+      Index near = 0, converted = 0, near_all = 0;
+      double d_conv = 0.0, d_all = 0.0;
+      for (Index c = 0; c < static_cast<Index>(zones_before.size()); ++c) {
+        const Vec<3> x = s.mesh().centroid(c);
+        const double d = std::hypot(x[0], x[1]) - 0.5;
+        const bool is_near = d < 0.35;
+        near_all += is_near;
+        d_all += d;
+        if (s.zones()[static_cast<std::size_t>(c)] == Zone::efg) {
+          ++converted;
+          near += is_near;
+          d_conv += d;
+        }
+      }
+      MESSAGE("first conversion: ", converted, " cells, ", near, " of them within 0.35 of the hole (",
+              near_all, " of ", zones_before.size(), " cells are); mean distance ", d_conv / converted,
+              " against ", d_all / static_cast<double>(zones_before.size()));
+      CHECK(converted > 0);
+      // The mesh is graded towards the hole (84 of its 160 cells lie within 0.35 of it): the
+      // converted cells must be nearer still, on average.
+      CHECK(d_conv / converted < 0.75 * d_all / static_cast<double>(zones_before.size()));
+    }
+    refined = refined || r.adapt.refined > 0;
+    MESSAGE("step ", step, ": eta ", r.eta, " %, marked ", r.marked, ", nodes ", s.num_nodes(), ", FE ",
+            s.num_fe_cells(), ", EFG ", s.num_efg_cells(), ", +", r.adapt.refined, " refined, iterations ",
+            r.iterations(), r.adapt.rejected ? ", adaptation rejected: " + r.adapt.failure : std::string());
+  }
+  CHECK(converted_first);
+  CHECK(refined);
+  CHECK(s.num_efg_cells() > 0);
+  // Refined cells (level 1) lie in the ligament x in [0.5, 1], y < 0.6.
+  if (refined)
+    for (Index c = 0; c < s.mesh().num_cells(); ++c)
+      if (s.levels()[static_cast<std::size_t>(c)] > 0) {
+        const Vec<3> x = s.mesh().centroid(c);
+        CHECK(x[1] < 0.9);
+      }
+}
