@@ -410,7 +410,10 @@ class HybridSolver {
         return rep;
       }
       try {
+        // A bounded attempt: each failed sub-step costs a full Newton loop on the new discretisation.
+        engine_->newton_params().max_cutbacks = std::min(newton.max_cutbacks, 1);
         resolve_step();
+        engine_->newton_params() = newton;
       } catch (const Error& e) {
         raise("step ", step, ": equilibrium at load factor ", lambda,
               " could not be restored after the adaptation (", rep.converted + rep.closure_converted,
