@@ -338,24 +338,42 @@ class HybridSolver {
       t0 = std::chrono::steady_clock::now();
       zones_.resize(is_efg.size());
       for (std::size_t c = 0; c < is_efg.size(); ++c) zones_[c] = is_efg[c] ? Zone::efg : Zone::fe;
-      // New nodes lie in refined EFG cells: they take the old approximation there, of the current
-      // state and of the state at the start of the step (the fallback below re-solves the step).
+      // The old displacement field at every node of the new mesh, of the current state and of the
+      // state at the start of the step (the fallback below re-solves the step): the nodal value at
+      // nodes of old FE elements, the old EFG approximation elsewhere (new nodes lie in refined
+      // EFG cells). The new parameters reproduce it at the nodes (parameters_from_values).
       const bool resolve = params_.adapt.after == AfterAdaptation::resolve;
-      auto extend = [&](const Eigen::VectorXd& u_old) {
-        Eigen::VectorXd u_new = Eigen::VectorXd::Zero(mesh_.num_nodes() * Dim);
-        u_new.head(old_nodes * Dim) = u_old;
-        for (Index I = old_nodes; I < mesh_.num_nodes(); ++I)
-          u_new.template segment<Dim>(I * Dim) = efg_value(mesh_.nodes.col(I), u_old);
-        return u_new;
+      std::vector<char> on_old_fe(static_cast<std::size_t>(old_nodes), 0);
+      for (std::size_t c = 0; c < zones_before.size(); ++c)
+        if (zones_before[c] == Zone::fe)
+          for (Index I : mesh_before.cells[c]) on_old_fe[static_cast<std::size_t>(I)] = 1;
+      auto field_at_nodes = [&](const Eigen::VectorXd& u_old) {
+        PointMatrix<Dim> v(Dim, mesh_.num_nodes());
+        for (Index I = 0; I < mesh_.num_nodes(); ++I)
+          v.col(I) = I < old_nodes && (on_old_fe[static_cast<std::size_t>(I)] || !efg_->contains_node(I))
+                         ? Vec<Dim>(u_old.template segment<Dim>(I * Dim))
+                         : efg_value(mesh_.nodes.col(I), u_old);
+        return v;
       };
-      const Eigen::VectorXd u_end = resolve ? Eigen::VectorXd() : extend(engine_->displacement());
-      const Eigen::VectorXd u_start =
-          extend(u_begin_.size() ? u_begin_ : Eigen::VectorXd::Zero(old_nodes * Dim));
+      const PointMatrix<Dim> v_end = resolve ? PointMatrix<Dim>() : field_at_nodes(engine_->displacement());
+      const PointMatrix<Dim> v_start =
+          field_at_nodes(u_begin_.size() ? u_begin_ : Eigen::VectorXd::Zero(old_nodes * Dim));
       PointMatrix<Dim> old_X(Dim, points_.size());
       for (Index q = 0; q < points_.size(); ++q) old_X.col(q) = points_.X[static_cast<std::size_t>(q)];
       const std::vector<State> old_end = engine_->states(),
                                old_start = states_begin_.empty() ? old_end : states_begin_;
       const double lambda = engine_->load_factor(), lambda_begin = lambda_begin_;
+      // The deformation each old state belongs to (transfer_history carries the state as seen there).
+      auto old_F = [&](const Eigen::VectorXd& u) {
+        std::vector<Mat<3>> F(static_cast<std::size_t>(points_.size()));
+        for (Index q = 0; q < points_.size(); ++q)
+          F[static_cast<std::size_t>(q)] =
+              embed_deformation_gradient<Dim>(engine_->assembler().material_deformation_gradient(q, u));
+        return F;
+      };
+      const std::vector<Mat<3>> F_old_end = resolve ? std::vector<Mat<3>>() : old_F(engine_->displacement());
+      const std::vector<Mat<3>> F_old_start =
+          old_F(u_begin_.size() ? u_begin_ : Eigen::VectorXd::Zero(old_nodes * Dim));
       const NewtonParams newton = engine_->newton_params();
       const SolverTimings engine_time = engine_->timings();
       timings_.transfer += seconds_since(t0);
@@ -368,8 +386,13 @@ class HybridSolver {
       locator_.reset();
       build_discretisation();
       engine_->newton_params() = newton;
+      t0 = std::chrono::steady_clock::now();
+      const Eigen::VectorXd u_end = resolve ? Eigen::VectorXd() : parameters_from_values(v_end);
+      const Eigen::VectorXd u_start = parameters_from_values(v_start);
+      timings_.transfer += seconds_since(t0);
       const double size = (mesh_.nodes.rowwise().maxCoeff() - mesh_.nodes.rowwise().minCoeff()).norm();
-      auto transfer = [&](const Eigen::VectorXd& u_new, const std::vector<State>& old_states) {
+      auto transfer = [&](const Eigen::VectorXd& u_new, const std::vector<State>& old_states,
+                          const std::vector<Mat<3>>& F_old) {
         const auto t1 = std::chrono::steady_clock::now();
         std::vector<Mat<3>> F(static_cast<std::size_t>(points_.size()));
         for (Index q = 0; q < points_.size(); ++q)
@@ -377,13 +400,14 @@ class HybridSolver {
               embed_deformation_gradient<Dim>(engine_->assembler().material_deformation_gradient(q, u_new));
         PointMatrix<Dim> new_X(Dim, points_.size());
         for (Index q = 0; q < points_.size(); ++q) new_X.col(q) = points_.X[static_cast<std::size_t>(q)];
-        auto states = transfer_history<Dim>(material_, old_X, std::span<const State>(old_states), new_X,
-                                            std::span<const Mat<3>>(F), 1e-10 * size, &rep.transfer);
+        auto states = transfer_history<Dim>(material_, old_X, std::span<const State>(old_states),
+                                            std::span<const Mat<3>>(F_old), new_X, std::span<const Mat<3>>(F),
+                                            1e-10 * size, &rep.transfer);
         timings_.transfer += seconds_since(t1);
         return states;
       };
       auto resolve_step = [&] {
-        engine_->set_state(u_start, transfer(u_start, old_start), lambda_begin);
+        engine_->set_state(u_start, transfer(u_start, old_start, F_old_start), lambda_begin);
         u_begin_ = engine_->displacement();
         states_begin_ = engine_->states();
         const auto r = engine_->advance(lambda, step);
@@ -401,7 +425,7 @@ class HybridSolver {
       // Equilibrium at the same load factor; if Newton cannot restore it from the transferred state
       // (a large change of a plastic zone), solve the step again from its transferred start, where
       // cut-backs are available.
-      engine_->set_state(u_end, transfer(u_end, old_end), lambda);
+      engine_->set_state(u_end, transfer(u_end, old_end, F_old_end), lambda);
       auto nr = engine_->equilibrate();
       rep.equilibrium.iterations = nr.iterations;
       rep.equilibrium.substeps = 1;
@@ -606,13 +630,11 @@ class HybridSolver {
     return f;
   }
 
-  Vec<Dim> efg_value(const Vec<Dim>& x, const Eigen::VectorXd& u) const {
-    Support<Dim> s;
-    ShapeValues<Dim> v;
+  // The EFG shape functions at `x` over its support, widened where `x` (a node or a new node of a
+  // refined cell, not an integration point) lies outside the convex hull of the small supports.
+  ShapeStatus efg_shape_values(const Vec<Dim>& x, Support<Dim>& s, ShapeValues<Dim>& v) const {
     efg_->query(x, s);
     auto st = family_.evaluate_values(x, s.X(), s.d(), v);
-    // A point that is not an integration point (a new node of a refined cell) may lie outside the
-    // convex hull of its support where the supports are small: gather the nodes of wider supports.
     for (double grow = 1.25; st != ShapeStatus::converged && grow < 2.5; grow *= 1.25) {
       std::vector<Neighbour> near, in;
       efg_->tree().radius_query(x, grow * efg_->supports().max_radius(), near);
@@ -629,6 +651,13 @@ class HybridSolver {
       }
       st = family_.evaluate_values(x, s.X(), s.d(), v);
     }
+    return st;
+  }
+
+  Vec<Dim> efg_value(const Vec<Dim>& x, const Eigen::VectorXd& u) const {
+    Support<Dim> s;
+    ShapeValues<Dim> v;
+    const auto st = efg_shape_values(x, s, v);
     if (st != ShapeStatus::converged)
       raise("EFG approximation at (", x.transpose(), "): shape-function status ", to_string(st), " with ",
             s.n, " support nodes");
@@ -636,6 +665,73 @@ class HybridSolver {
     for (int a = 0; a < s.n; ++a)
       r += v.N()[a] * u.template segment<Dim>(s.nodes[static_cast<std::size_t>(a)] * Dim);
     return r;
+  }
+
+  // Nodal parameters whose approximation passes through `values` (the displacement at every node,
+  // `Dim x n`) at the EFG-zone nodes: collocation `sum_J N_J(X_I) d_J = v_I`. Nodes of FE elements
+  // (their parameters are values) and prescribed DOFs keep their value; so do nodes where the shape
+  // functions cannot be evaluated. Without this the conversion or refinement of a cell would change
+  // the displacement field (max-ent parameters are not values away from the zone's boundary) and
+  // with it the strain that goes with the transferred history.
+  Eigen::VectorXd parameters_from_values(const PointMatrix<Dim>& values) const {
+    const Index n = mesh_.num_nodes();
+    Eigen::VectorXd d = Eigen::Map<const Eigen::VectorXd>(values.data(), n * Dim);
+    if (efg_->empty()) return d;
+    std::vector<char> fixed(static_cast<std::size_t>(n * Dim), 0);
+    for (Index c = 0; c < mesh_.num_cells(); ++c)
+      if (zones_[static_cast<std::size_t>(c)] == Zone::fe)
+        for (Index I : mesh_.cells[static_cast<std::size_t>(c)])
+          for (int k = 0; k < Dim; ++k) fixed[static_cast<std::size_t>(I * Dim + k)] = 1;
+    for (const auto& bc : bcs_)
+      for (Index I : bc.nodes) fixed[static_cast<std::size_t>(I * Dim + bc.component)] = 1;
+    std::vector<Index> row_of(static_cast<std::size_t>(n * Dim), -1);
+    Index rows = 0;
+    Support<Dim> s;
+    ShapeValues<Dim> v;
+    std::vector<Support<Dim>> supports;
+    std::vector<Eigen::VectorXd> shapes;
+    std::vector<Index> at;
+    for (Index I : efg_->nodes()) {
+      bool any = false;
+      for (int k = 0; k < Dim; ++k) any = any || !fixed[static_cast<std::size_t>(I * Dim + k)];
+      if (!any || efg_shape_values(mesh_.nodes.col(I), s, v) != ShapeStatus::converged) continue;
+      for (int k = 0; k < Dim; ++k)
+        if (!fixed[static_cast<std::size_t>(I * Dim + k)])
+          row_of[static_cast<std::size_t>(I * Dim + k)] = rows++;
+      supports.push_back(s);
+      shapes.push_back(v.N().head(s.n));
+      at.push_back(I);
+    }
+    if (rows == 0) return d;
+    std::vector<Eigen::Triplet<double>> trip;
+    Eigen::VectorXd rhs(rows);
+    for (std::size_t i = 0; i < at.size(); ++i) {
+      const Index I = at[i];
+      for (int k = 0; k < Dim; ++k) {
+        const Index r = row_of[static_cast<std::size_t>(I * Dim + k)];
+        if (r < 0) continue;
+        double b = values(k, I);
+        for (int a = 0; a < supports[i].n; ++a) {
+          const Index J = supports[i].nodes[static_cast<std::size_t>(a)];
+          const Index col = row_of[static_cast<std::size_t>(J * Dim + k)];
+          if (col >= 0)
+            trip.emplace_back(r, col, shapes[i][a]);
+          else
+            b -= shapes[i][a] * values(k, J);
+        }
+        rhs[r] = b;
+      }
+    }
+    Eigen::SparseMatrix<double> A(rows, rows);
+    A.setFromTriplets(trip.begin(), trip.end());
+    Eigen::SparseLU<Eigen::SparseMatrix<double>> lu;
+    lu.compute(A);
+    if (lu.info() != Eigen::Success) return d;  // the values themselves: the old behaviour
+    const Eigen::VectorXd x = lu.solve(rhs);
+    if (lu.info() != Eigen::Success || !x.allFinite()) return d;
+    for (Index i = 0; i < n * Dim; ++i)
+      if (row_of[static_cast<std::size_t>(i)] >= 0) d[i] = x[row_of[static_cast<std::size_t>(i)]];
+    return d;
   }
 
   void add_bc(Dirichlet<Dim> bc) {

@@ -3,9 +3,12 @@
 #include <meld/adapt/transfer.hpp>
 #include <meld/assemble/point_table.hpp>
 #include <meld/material/j2_finite_strain.hpp>
+#include <meld/material/stress_measures.hpp>
 #include <meld/mesh/generators.hpp>
 
 #include <doctest/doctest.h>
+
+#include <Eigen/Geometry>
 
 #include <random>
 
@@ -180,4 +183,66 @@ TEST_CASE("transfer: points that coincide with old ones keep their state bit for
     CHECK(s[static_cast<std::size_t>(q)].eps_p == old[static_cast<std::size_t>(q)].eps_p);
     CHECK(s[static_cast<std::size_t>(q)].Cp_inv == old[static_cast<std::size_t>(q)].Cp_inv);
   }
+}
+
+TEST_CASE("transfer: with the old deformation, a changed displacement field keeps the deviatoric stress") {
+  // A plastic state reached at F_old, seen by a new discretisation whose field gives F_new at the
+  // same point (a plastic strain of 0.3 against a yield strain of 0.01: a referential C_p^-1 under
+  // F_new would move the stress far off the yield surface, the spatial transfer keeps dev tau).
+  J2FiniteStrain mat({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3});
+  Mat<3> F_old;
+  F_old << 1.35, 0.08, 0.0, 0.02, 0.80, 0.01, 0.0, -0.03, 0.93;
+  const Eigen::AngleAxisd R(0.4, Vec<3>(1.0, 2.0, -0.5).normalized());
+  F_old = R.toRotationMatrix() * F_old;
+  J2FiniteStrain::State s0, s_old;
+  MaterialResponse r_old, r_ref, r_sp;
+  const int n_sub = 20;
+  for (int i = 1; i <= n_sub; ++i) {
+    const Mat<3> F = Mat<3>::Identity() + (static_cast<double>(i) / n_sub) * (F_old - Mat<3>::Identity());
+    REQUIRE(mat.update(F, s0, s_old, r_old, Tangent::skip) == MaterialStatus::ok);
+    s0 = s_old;
+  }
+  REQUIRE(s_old.eps_p > 0.1);
+  Mat<3> dF;
+  dF << 0.012, -0.004, 0.003, 0.006, -0.009, 0.002, -0.001, 0.004, 0.007;
+  const Mat<3> F_new = F_old + dF;
+
+  // One old point, one new point at the same place: the F changes, so the state is rebuilt.
+  PointMatrix<3> X(3, 1);
+  X.col(0) = Vec<3>(0.1, 0.2, 0.3);
+  const std::vector<Mat<3>> Fo{F_old}, Fn{F_new};
+  const std::vector<J2FiniteStrain::State> old{s_old};
+  TransferReport rep;
+  const auto spatial =
+      transfer_history<3>(mat, X, std::span<const J2FiniteStrain::State>(old), std::span<const Mat<3>>(Fo), X,
+                          std::span<const Mat<3>>(Fn), 1e-12, &rep);
+  const auto referential = transfer_history<3>(mat, X, std::span<const J2FiniteStrain::State>(old), X,
+                                               std::span<const Mat<3>>(Fn), 1e-12);
+  CHECK(rep.copied == 0);
+  J2FiniteStrain::State tmp;
+  auto st = spatial[0];
+  REQUIRE(mat.update(F_new, st, tmp, r_sp, Tangent::skip) == MaterialStatus::ok);
+  st = referential[0];
+  REQUIRE(mat.update(F_new, st, tmp, r_ref, Tangent::skip) == MaterialStatus::ok);
+  // Deviatoric Kirchhoff stress carried over (the elastic strain is the old one); pressure from the
+  // new volume change; plastic incompressibility and eps_p kept.
+  const double err_sp = (deviator(r_sp.tau) - deviator(r_old.tau)).norm() / deviator(r_old.tau).norm();
+  const double err_ref = (deviator(r_ref.tau) - deviator(r_old.tau)).norm() / deviator(r_old.tau).norm();
+  MESSAGE("relative change of dev tau: spatial transfer " << err_sp << ", referential " << err_ref);
+  CHECK(err_sp < 1e-10);
+  CHECK(err_ref > 0.1);
+  CHECK(std::abs(J2FiniteStrain::plastic_metric(spatial[0]).determinant() - 1.0) < 1e-12);
+  CHECK(spatial[0].eps_p == doctest::Approx(s_old.eps_p).epsilon(1e-15));
+  const double J_new = F_new.determinant(), J_old = F_old.determinant();
+  const double K = 1.0e5 / (3.0 * (1.0 - 2.0 * 0.3));
+  CHECK((r_sp.tau.trace() - r_old.tau.trace()) / 3.0 ==
+        doctest::Approx(K * std::log(J_new / J_old)).epsilon(1e-9));
+
+  // Unchanged F at a coincident point: the state itself, bit for bit.
+  TransferReport rep2;
+  const auto same =
+      transfer_history<3>(mat, X, std::span<const J2FiniteStrain::State>(old), std::span<const Mat<3>>(Fo), X,
+                          std::span<const Mat<3>>(Fo), 1e-12, &rep2);
+  CHECK(rep2.copied == 1);
+  CHECK(same[0].Cp_inv == s_old.Cp_inv);
 }

@@ -15,6 +15,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <concepts>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -147,13 +148,105 @@ struct TransferReport {
   Index projected = 0;  ///< fitted states changed by project_to_yield_surface (regularised or returned)
 };
 
+namespace detail {
+
+template <class Material>
+concept SpatialHistory = requires(const Material& m, const Mat<3>& F, const typename Material::State& s,
+                                  std::array<double, Material::history_size> v,
+                                  typename Material::State& out) {
+  { m.pack_spatial(F, s) } -> std::same_as<std::array<double, Material::history_size>>;
+  { m.unpack_spatial(F, v, out) } -> std::same_as<MaterialStatus>;
+};
+
+template <int Dim, ConstitutiveModel Material>
+std::vector<typename Material::State> transfer_history(const Material& material,
+                                                       const PointMatrix<Dim>& old_X,
+                                                       std::span<const typename Material::State> old_states,
+                                                       const std::span<const Mat<3>>* F_old,
+                                                       const PointMatrix<Dim>& new_X,
+                                                       std::span<const Mat<3>> F_new, double exact_tolerance,
+                                                       TransferReport* report, PointFitParams fit_params) {
+  using State = typename Material::State;
+  constexpr int m = Material::history_size;
+  MELD_ASSERT(static_cast<Index>(old_states.size()) == old_X.cols(),
+              "transfer_history: one state per old point");
+  MELD_ASSERT(static_cast<Index>(F_new.size()) == new_X.cols(), "transfer_history: one F per new point");
+  MELD_ASSERT(!F_old || static_cast<Index>(F_old->size()) == old_X.cols(),
+              "transfer_history: one old F per old point");
+  constexpr bool can_spatial = SpatialHistory<Material>;
+  const bool spatial = can_spatial && F_old != nullptr;
+  Eigen::MatrixXd packed(old_X.cols(), m);
+  for (Index q = 0; q < old_X.cols(); ++q) {
+    std::array<double, m> v;
+    if constexpr (can_spatial) {
+      v = spatial ? material.pack_spatial((*F_old)[static_cast<std::size_t>(q)],
+                                          old_states[static_cast<std::size_t>(q)])
+                  : Material::pack(old_states[static_cast<std::size_t>(q)]);
+    } else {
+      v = Material::pack(old_states[static_cast<std::size_t>(q)]);
+    }
+    for (int j = 0; j < m; ++j) packed(q, j) = v[static_cast<std::size_t>(j)];
+  }
+  const PointCloudFit<Dim> fit(old_X, fit_params);
+  std::vector<FitKind> kinds;
+  const Eigen::MatrixXd fitted = fit.fit_all(new_X, packed, &kinds, exact_tolerance);
+  std::vector<State> out(static_cast<std::size_t>(new_X.cols()));
+  TransferReport rep;
+  for (Index q = 0; q < new_X.cols(); ++q) {
+    auto& s = out[static_cast<std::size_t>(q)];
+    const Mat<3>& F = F_new[static_cast<std::size_t>(q)];
+    if (kinds[static_cast<std::size_t>(q)] == FitKind::exact) {
+      // A coincident point keeps the old state itself where it also keeps its deformation.
+      const Index p = fit.nearest_sample(new_X.col(q));
+      const bool same_F =
+          !spatial || ((*F_old)[static_cast<std::size_t>(p)] - F).norm() <= 1e-13 * (1.0 + F.norm());
+      if (same_F) {
+        s = old_states[static_cast<std::size_t>(p)];
+        ++rep.copied;
+        continue;
+      }
+    }
+    (kinds[static_cast<std::size_t>(q)] == FitKind::nearest ? rep.nearest : rep.fitted) += 1;
+    std::array<double, m> v;
+    for (int j = 0; j < m; ++j) v[static_cast<std::size_t>(j)] = fitted(q, j);
+    MaterialStatus st = MaterialStatus::ok;
+    State before{};
+    if constexpr (can_spatial) {
+      if (spatial) {
+        st = material.unpack_spatial(F, v, s);
+        before = s;  // unpack_spatial projects onto the yield surface itself
+      }
+    }
+    if (!spatial) {
+      s = Material::unpack(v);
+      before = s;
+      st = material.project_to_yield_surface(F, s);
+    }
+    if (st != MaterialStatus::ok)
+      raise("history transfer: the state fitted at new integration point ", q, " (", new_X.col(q).transpose(),
+            ") cannot be made admissible: ", to_string(st));
+    const auto a = Material::pack(before), b = Material::pack(s);
+    double change = 0.0, size = 0.0;
+    for (int j = 0; j < m; ++j) {
+      change = std::max(change, std::abs(a[static_cast<std::size_t>(j)] - b[static_cast<std::size_t>(j)]));
+      size = std::max(size, std::abs(a[static_cast<std::size_t>(j)]));
+    }
+    if (change > 1e-10 * size) ++rep.projected;
+  }
+  if (report) *report = rep;
+  return out;
+}
+
+}  // namespace detail
+
 /// Transfer the material history from old integration points to new ones (DESIGN 8).
 ///
 /// Each new point that coincides with an old one (within `exact_tolerance`) keeps that point's
 /// state bit for bit; every other new point gets the linear MLS fit of the packed old states
 /// (`Material::pack`: for J2FiniteStrain the plastic metric `C_p^{-1}`, the total-Lagrangian
 /// counterpart of `b_e`, and `eps_p`), which is then made admissible at the new point's
-/// deformation `F_new[q]` by `Material::project_to_yield_surface`.
+/// deformation `F_new[q]` by `Material::project_to_yield_surface`. Use the overload with `F_old`
+/// when the displacement field changes with the discretisation.
 ///
 /// @param old_X old point positions (`Dim x n_old`); @param old_states their states;
 /// @param new_X new point positions (`Dim x n_new`); @param F_new the deformation gradient the
@@ -167,48 +260,27 @@ std::vector<typename Material::State> transfer_history(const Material& material,
                                                        std::span<const Mat<3>> F_new, double exact_tolerance,
                                                        TransferReport* report = nullptr,
                                                        PointFitParams fit_params = {}) {
-  using State = typename Material::State;
-  constexpr int m = Material::history_size;
-  MELD_ASSERT(static_cast<Index>(old_states.size()) == old_X.cols(),
-              "transfer_history: one state per old point");
-  MELD_ASSERT(static_cast<Index>(F_new.size()) == new_X.cols(), "transfer_history: one F per new point");
-  Eigen::MatrixXd packed(old_X.cols(), m);
-  for (Index q = 0; q < old_X.cols(); ++q) {
-    const auto v = Material::pack(old_states[static_cast<std::size_t>(q)]);
-    for (int j = 0; j < m; ++j) packed(q, j) = v[static_cast<std::size_t>(j)];
-  }
-  const PointCloudFit<Dim> fit(old_X, fit_params);
-  std::vector<FitKind> kinds;
-  const Eigen::MatrixXd fitted = fit.fit_all(new_X, packed, &kinds, exact_tolerance);
-  // Exact copies keep the old state itself, not its pack/unpack round trip.
-  std::vector<State> out(static_cast<std::size_t>(new_X.cols()));
-  TransferReport rep;
-  for (Index q = 0; q < new_X.cols(); ++q) {
-    auto& s = out[static_cast<std::size_t>(q)];
-    if (kinds[static_cast<std::size_t>(q)] == FitKind::exact) {
-      s = old_states[static_cast<std::size_t>(fit.nearest_sample(new_X.col(q)))];
-      ++rep.copied;
-      continue;
-    }
-    (kinds[static_cast<std::size_t>(q)] == FitKind::mls ? rep.fitted : rep.nearest) += 1;
-    std::array<double, m> v;
-    for (int j = 0; j < m; ++j) v[static_cast<std::size_t>(j)] = fitted(q, j);
-    s = Material::unpack(v);
-    const State before = s;
-    if (const MaterialStatus st = material.project_to_yield_surface(F_new[static_cast<std::size_t>(q)], s);
-        st != MaterialStatus::ok)
-      raise("history transfer: the state fitted at new integration point ", q, " (", new_X.col(q).transpose(),
-            ") cannot be made admissible: ", to_string(st));
-    const auto a = Material::pack(before), b = Material::pack(s);
-    double change = 0.0, size = 0.0;
-    for (int j = 0; j < m; ++j) {
-      change = std::max(change, std::abs(a[static_cast<std::size_t>(j)] - b[static_cast<std::size_t>(j)]));
-      size = std::max(size, std::abs(a[static_cast<std::size_t>(j)]));
-    }
-    if (change > 1e-10 * size) ++rep.projected;
-  }
-  if (report) *report = rep;
-  return out;
+  return detail::transfer_history<Dim>(material, old_X, old_states, nullptr, new_X, F_new, exact_tolerance,
+                                       report, fit_params);
+}
+
+/// The transfer for a change of discretisation that also changes the displacement field (the
+/// EFG approximation of a converted or refined zone is not the old interpolation): a plastic
+/// zone's strains are far larger than its elastic strains, so keeping a referential history
+/// (`C_p^{-1}`) under a slightly different `F` would change the stress by many times the yield
+/// stress. Where the material offers `pack_spatial` / `unpack_spatial` (J2FiniteStrain: the
+/// spatial elastic log strain and `eps_p`), the state is transferred as it is seen at the old
+/// deformation `F_old[p]` and rebuilt at `F_new[q]`: the deviatoric stress is carried over, the
+/// volume change follows the new field. A coincident point whose `F` is unchanged keeps its state
+/// bit for bit. Materials without those members fall back to the referential transfer above.
+template <int Dim, ConstitutiveModel Material>
+std::vector<typename Material::State> transfer_history(
+    const Material& material, const PointMatrix<Dim>& old_X,
+    std::span<const typename Material::State> old_states, std::span<const Mat<3>> F_old,
+    const PointMatrix<Dim>& new_X, std::span<const Mat<3>> F_new, double exact_tolerance,
+    TransferReport* report = nullptr, PointFitParams fit_params = {}) {
+  return detail::transfer_history<Dim>(material, old_X, old_states, &F_old, new_X, F_new, exact_tolerance,
+                                       report, fit_params);
 }
 
 }  // namespace meld

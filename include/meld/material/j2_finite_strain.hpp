@@ -239,6 +239,42 @@ class J2FiniteStrain {
     const auto& c = s.Cp_inv;
     return {c[0], c[1], c[2], c[3], c[4], c[5], s.eps_p};
   }
+  /// The state as seen at the deformation `F`, for a transfer between discretisations whose
+  /// displacement fields differ (DESIGN 8): the spatial elastic log strain
+  /// `eps_e = 1/2 ln b_e`, `b_e = F C_p^{-1} F^T` (components xx, yy, zz, xy, yz, xz), which fixes
+  /// the Kirchhoff stress, then `eps_p`. NaNs if `F` or the state is not admissible.
+  std::array<double, history_size> pack_spatial(const Mat<3>& F, const State& s) const noexcept {
+    Mat<3> n;
+    Vec<3> eps;
+    if (detail::principal_log_strain(F, plastic_metric(s), n, eps) != MaterialStatus::ok) {
+      std::array<double, history_size> bad;
+      bad.fill(std::nan(""));
+      return bad;
+    }
+    const Mat<3> E = n * eps.asDiagonal() * n.transpose();
+    return {E(0, 0), E(1, 1), E(2, 2), E(0, 1), E(1, 2), E(0, 2), s.eps_p};
+  }
+  /// Inverse of pack_spatial at the deformation `F` of the new point: the deviatoric elastic
+  /// strain (so the deviatoric stress) is kept, the volumetric part becomes `ln det F`
+  /// (plastic flow is isochoric, `det C_p^{-1} = 1`), and the state is then projected onto the
+  /// yield surface (project_to_yield_surface) in case the interpolation overshot it.
+  MaterialStatus unpack_spatial(const Mat<3>& F, const std::array<double, history_size>& v,
+                                State& s) const noexcept {
+    double J = 0.0;
+    if (const MaterialStatus st = detail::check_deformation(F, J); st != MaterialStatus::ok) return st;
+    for (const double x : v)
+      if (!std::isfinite(x)) return MaterialStatus::invalid_input;
+    Mat<3> E;
+    E << v[0], v[3], v[5], v[3], v[1], v[4], v[5], v[4], v[2];
+    E.diagonal().array() += (std::log(J) - E.trace()) / 3.0;
+    const SymEig3 e = sym_eig3(E);
+    State t;
+    t.eps_p = std::max(v[6], 0.0);
+    if (!store_metric(F.inverse() * e.vectors, e.values, t)) return MaterialStatus::return_mapping_failed;
+    if (const MaterialStatus st = project_to_yield_surface(F, t); st != MaterialStatus::ok) return st;
+    s = t;
+    return MaterialStatus::ok;
+  }
   /// Inverse of pack; follow it by project_to_yield_surface after an interpolation.
   static State unpack(const std::array<double, history_size>& v) noexcept {
     State s;
