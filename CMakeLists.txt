@@ -10,6 +10,7 @@ option(MELD_BUILD_EXAMPLES "Build the bundled examples" ${PROJECT_IS_TOP_LEVEL})
 option(MELD_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_TOP_LEVEL})
 option(MELD_ENABLE_OPENMP "Use OpenMP where it is found" ON)
 option(MELD_ENABLE_CHOLMOD "Offer the CHOLMOD linear solver (SuiteSparse) where it is found" ON)
+option(MELD_ENABLE_UMFPACK "Offer the UMFPACK linear solver (SuiteSparse) where it is found" ON)
 option(MELD_SANITIZE "Build tests/examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 
 # --- dependencies -------------------------------------------------------------------------------
@@ -46,7 +47,17 @@ if(MELD_ENABLE_CHOLMOD)
     target_compile_definitions(meld INTERFACE MELD_HAVE_CHOLMOD=1)
   endif()
 endif()
-message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}")
+# Optional: SuiteSparse UMFPACK behind meld::Umfpack (the examples' default LU when present).
+set(MELD_WITH_UMFPACK OFF)
+if(MELD_ENABLE_UMFPACK)
+  include(meldFindUmfpack)
+  if(MELD_UMFPACK_FOUND)
+    set(MELD_WITH_UMFPACK ON)
+    target_link_libraries(meld INTERFACE meld::umfpack)
+    target_compile_definitions(meld INTERFACE MELD_HAVE_UMFPACK=1)
+  endif()
+endif()
+message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}, UMFPACK ${MELD_WITH_UMFPACK}")
 
 # --- private development target: warnings and sanitizers for our own binaries ----------------------
 add_library(meld_dev INTERFACE)
@@ -75,6 +86,7 @@ install(FILES
   ${CMAKE_CURRENT_BINARY_DIR}/meldConfigVersion.cmake
   cmake/meldFindNanoflann.cmake
   cmake/meldFindCholmod.cmake
+  cmake/meldFindUmfpack.cmake
   DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
 
 # --- tests, examples, benchmarks ------------------------------------------------------------------

@@ -6,7 +6,8 @@
 //   BM_Solver/S/solve       one solve with the factors (CG: the preconditioned iterations)
 //   BM_Solver/lu_fbar/...   SparseLU on the unsymmetric F-bar tangent of the same mesh and state
 // S = ldlt (SimplicialLDLT), lu (SparseLU), cg (ConjugateGradient + incomplete Cholesky), and
-// cholmod (CHOLMOD supernodal LL^T) when meld was configured with it.
+// cholmod (CHOLMOD supernodal LL^T) and umfpack / umfpack_fbar (UMFPACK multifrontal LU) when
+// meld was configured with them.
 
 #include "plate_case.hpp"
 
@@ -92,6 +93,10 @@ void register_solver(const std::string& label, bool fbar) {
   register_solver<meld::Cholmod>("cholmod", false);
 #endif
   register_solver<meld::SparseLU>("lu_fbar", true);
+#if defined(MELD_HAVE_UMFPACK)
+  register_solver<meld::Umfpack>("umfpack", false);
+  register_solver<meld::Umfpack>("umfpack_fbar", true);
+#endif
   return true;
 }();
 

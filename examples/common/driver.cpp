@@ -50,6 +50,8 @@ RunResult run(const Options& o, const Problem& p) {
   params.adapt.enabled = o.adapt;
   params.adapt.error.eta_bar = o.eta_bar;
   params.adapt.limits.max_level = o.max_level;
+  params.adapt.limits.max_nodes = o.max_nodes;
+  params.efg.gauss_order = o.efg_order;
   auto make = [&] {
     if (o.discretisation.empty()) return Hybrid(p.mesh, params);
     return Hybrid(meld::io::read_discretisation<3>(o.discretisation), params);
@@ -161,6 +163,9 @@ RunResult run_solver(const Options& o, const Problem& p) {
   if (o.solver == "cg") return run<Shape, meld::ConjugateGradient>(o, p);
 #if defined(MELD_HAVE_CHOLMOD)
   if (o.solver == "cholmod") return run<Shape, meld::Cholmod>(o, p);
+#endif
+#if defined(MELD_HAVE_UMFPACK)
+  if (o.solver == "umfpack") return run<Shape, meld::Umfpack>(o, p);
 #endif
   return run<Shape, meld::SimplicialLDLT>(o, p);
 }

@@ -32,7 +32,9 @@ struct Options {
   bool has_efg_region = false;
   std::array<double, 6> efg_region{};    // xmin, ymin, zmin, xmax, ymax, zmax
   double eta_bar = 25.0;                 // permissible error, percent
-  int max_level = 3;                     // refinement levels of EFG cells
+  int max_level = 2;                     // refinement levels of EFG cells (the seed's two stages)
+  long max_nodes = 5000;                 // refinement stops before the node count exceeds this
+  int efg_order = 2;                     // Gauss points per direction in EFG background cells
   std::filesystem::path discretisation;  // start from this saved discretisation
   bool study = false;                    // FE only, adaptive, and each adaptive stage fixed
 };
@@ -50,13 +52,21 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
       " | cholmod"
      <<
 #endif
+#if defined(MELD_HAVE_UMFPACK)
+      " | umfpack"
+     << "  (default auto: umfpack, an LU, which the unsymmetric\n"
+#else
       "  (default auto: lu, which the unsymmetric\n"
+#endif
      << "                   tangents of F-bar and of the consistently integrated EFG zone need)\n"
      << "  --efg-region xmin,ymin,zmin,xmax,ymax,zmax\n"
      << "                   elements whose centroid lies in this box start as EFG background cells\n"
      << "  --family NAME    maxent | mls, shape functions of the EFG zone (default maxent)\n"
      << "  --eta-bar P      permissible global error in percent (default " << d.eta_bar << ")\n"
      << "  --max-level L    refinement levels of EFG cells (default " << d.max_level << ")\n"
+     << "  --max-nodes N    no refinement beyond N nodes (default " << d.max_nodes << ")\n"
+     << "  --efg-order N    Gauss points per direction in EFG background cells (default " << d.efg_order
+     << "; the library's default is 3)\n"
      << "  --discretisation FILE\n"
      << "                   start from a saved discretisation (an adaptive run writes one per stage,\n"
      << "                   discretisation_step_NNN.txt); combine with --no-adapt to keep it fixed\n"
@@ -102,6 +112,9 @@ inline Options parse(int argc, char** argv, Options o) {
 #if defined(MELD_HAVE_CHOLMOD)
           && o.solver != "cholmod"
 #endif
+#if defined(MELD_HAVE_UMFPACK)
+          && o.solver != "umfpack"
+#endif
       )
         meld::raise("--solver: unknown solver '", o.solver, "' (see --help)");
     } else if (a == "--family") {
@@ -135,6 +148,10 @@ inline Options parse(int argc, char** argv, Options o) {
         meld::raise("--eta-bar expects a percentage above 0, got '", v, "'");
     } else if (a == "--max-level") {
       o.max_level = integer(i, 0, 8);
+    } else if (a == "--max-nodes") {
+      o.max_nodes = integer(i, 1, 100000000);
+    } else if (a == "--efg-order") {
+      o.efg_order = integer(i, 1, 8);
     } else if (a == "--discretisation") {
       o.discretisation = value(i);
     } else if (a == "--study") {
@@ -151,7 +168,11 @@ inline Options parse(int argc, char** argv, Options o) {
       meld::raise("unknown option '", a, "' (see --help)");
     }
   }
+#if defined(MELD_HAVE_UMFPACK)
+  if (o.solver == "auto") o.solver = "umfpack";
+#else
   if (o.solver == "auto") o.solver = "lu";
+#endif
   if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
     meld::raise("--solver ", o.solver,
                 ": the F-bar tangent is unsymmetric, use --solver lu (or leave F-bar off)");

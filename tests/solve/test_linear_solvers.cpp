@@ -55,6 +55,19 @@ TEST_CASE("linear solvers agree on a plastic plate tangent and reuse their analy
   CHECK((solve_with<meld::Cholmod>(K, b) - x).norm() <= 1e-9 * scale);
   MESSAGE("CHOLMOD present: checked against SparseLU");
 #endif
+#if defined(MELD_HAVE_UMFPACK)
+  CHECK((solve_with<meld::Umfpack>(K, b) - x).norm() <= 1e-9 * scale);
+  {
+    // An unsymmetric matrix on the same pattern (as F-bar and VCI tangents are).
+    Eigen::SparseMatrix<double> U = K;
+    const Eigen::SparseMatrix<double> upper = K.triangularView<Eigen::StrictlyUpper>();
+    U += 0.2 * upper;
+    const Eigen::VectorXd xu = solve_with<meld::SparseLU>(U, b);
+    CHECK((solve_with<meld::Umfpack>(U, b) - xu).norm() <= 1e-9 * xu.norm());
+    CHECK((U * xu - b).norm() <= 1e-12 * U.norm() * xu.norm());
+  }
+  MESSAGE("UMFPACK present: checked against SparseLU, symmetric and unsymmetric");
+#endif
   // New values on the same pattern: the factorisation uses them (and keeps the analysis).
   meld::SimplicialLDLT ldlt;
   meld::SparseLU lu;

@@ -17,6 +17,9 @@
 #if defined(MELD_HAVE_CHOLMOD)
 #include <Eigen/CholmodSupport>
 #endif
+#if defined(MELD_HAVE_UMFPACK)
+#include <Eigen/UmfPackSupport>
+#endif
 
 namespace meld {
 
@@ -242,6 +245,21 @@ class Cholmod
   Cholmod() = default;
   explicit Cholmod(Params) {}
 };
+#endif
+
+#if defined(MELD_HAVE_UMFPACK)
+/// Multifrontal sparse LU from SuiteSparse UMFPACK (through Eigen's UmfPackSupport), when present:
+/// the same systems as meld::SparseLU (unsymmetric, indefinite), several times faster on the
+/// wider EFG rows because its dense frontal kernels run on BLAS.
+class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix<double>>> {
+ public:
+  struct Params {};
+  static constexpr std::string_view name = "umfpack";
+  static constexpr bool symmetric_only = false;
+  Umfpack() = default;
+  explicit Umfpack(Params) {}
+};
+static_assert(LinearSolver<Umfpack>);
 #endif
 
 static_assert(LinearSolver<SimplicialLDLT>);
