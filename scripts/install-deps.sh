@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install the Debian 12 packages meld needs to build its tests, examples and benchmarks.
 set -euo pipefail
-packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev libsuitesparse-dev)
+packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

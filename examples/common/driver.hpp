@@ -54,10 +54,9 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
 #endif
 #if defined(MELD_HAVE_UMFPACK)
       " | umfpack"
-     << "  (default auto: umfpack, an LU, which the unsymmetric\n"
-#else
-      "  (default auto: lu, which the unsymmetric\n"
+     <<
 #endif
+      "  (default auto: lu, which the unsymmetric\n"
      << "                   tangents of F-bar and of the consistently integrated EFG zone need)\n"
      << "  --efg-region xmin,ymin,zmin,xmax,ymax,zmax\n"
      << "                   elements whose centroid lies in this box start as EFG background cells\n"
@@ -168,11 +167,8 @@ inline Options parse(int argc, char** argv, Options o) {
       meld::raise("unknown option '", a, "' (see --help)");
     }
   }
-#if defined(MELD_HAVE_UMFPACK)
-  if (o.solver == "auto") o.solver = "umfpack";
-#else
+  // UMFPACK was measured no faster than SparseLU on the adaptive runs (docs/benchmarks.md): auto is lu.
   if (o.solver == "auto") o.solver = "lu";
-#endif
   if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
     meld::raise("--solver ", o.solver,
                 ": the F-bar tangent is unsymmetric, use --solver lu (or leave F-bar off)");
