@@ -8,6 +8,9 @@
 int main(int argc, char** argv) {
   example::Options defaults;
   defaults.output = "footing_vertical_cut_output";
+  // The footing edge is singular: eta stays near 40 % and the marking keeps asking for nodes there;
+  // the cap keeps a default run near the seed's final stage (2950 nodes) and its cost at minutes.
+  defaults.max_nodes = 2000;
   return example::main(argc, argv, defaults, [](const example::Options& o) {
     example::Problem p;
     p.name = "footing_vertical_cut";
