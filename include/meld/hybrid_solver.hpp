@@ -363,17 +363,19 @@ class HybridSolver {
       const std::vector<State> old_end = engine_->states(),
                                old_start = states_begin_.empty() ? old_end : states_begin_;
       const double lambda = engine_->load_factor(), lambda_begin = lambda_begin_;
-      // The deformation each old state belongs to (transfer_history carries the state as seen there).
-      auto old_F = [&](const Eigen::VectorXd& u) {
+      // F at every integration point of the current discretisation (before the rebuild: the
+      // deformation each old state belongs to, which transfer_history carries the state with).
+      auto point_F = [&](const Eigen::VectorXd& u) {
         std::vector<Mat<3>> F(static_cast<std::size_t>(points_.size()));
         for (Index q = 0; q < points_.size(); ++q)
           F[static_cast<std::size_t>(q)] =
               embed_deformation_gradient<Dim>(engine_->assembler().material_deformation_gradient(q, u));
         return F;
       };
-      const std::vector<Mat<3>> F_old_end = resolve ? std::vector<Mat<3>>() : old_F(engine_->displacement());
+      const std::vector<Mat<3>> F_old_end =
+          resolve ? std::vector<Mat<3>>() : point_F(engine_->displacement());
       const std::vector<Mat<3>> F_old_start =
-          old_F(u_begin_.size() ? u_begin_ : Eigen::VectorXd::Zero(old_nodes * Dim));
+          point_F(u_begin_.size() ? u_begin_ : Eigen::VectorXd::Zero(old_nodes * Dim));
       const NewtonParams newton = engine_->newton_params();
       const SolverTimings engine_time = engine_->timings();
       timings_.transfer += seconds_since(t0);
@@ -394,10 +396,7 @@ class HybridSolver {
       auto transfer = [&](const Eigen::VectorXd& u_new, const std::vector<State>& old_states,
                           const std::vector<Mat<3>>& F_old) {
         const auto t1 = std::chrono::steady_clock::now();
-        std::vector<Mat<3>> F(static_cast<std::size_t>(points_.size()));
-        for (Index q = 0; q < points_.size(); ++q)
-          F[static_cast<std::size_t>(q)] =
-              embed_deformation_gradient<Dim>(engine_->assembler().material_deformation_gradient(q, u_new));
+        const std::vector<Mat<3>> F = point_F(u_new);
         PointMatrix<Dim> new_X(Dim, points_.size());
         for (Index q = 0; q < points_.size(); ++q) new_X.col(q) = points_.X[static_cast<std::size_t>(q)];
         auto states = transfer_history<Dim>(material_, old_X, std::span<const State>(old_states),

@@ -210,18 +210,12 @@ std::vector<typename Material::State> transfer_history(const Material& material,
     std::array<double, m> v;
     for (int j = 0; j < m; ++j) v[static_cast<std::size_t>(j)] = fitted(q, j);
     MaterialStatus st = MaterialStatus::ok;
-    State before{};
     if constexpr (can_spatial) {
-      if (spatial) {
-        st = material.unpack_spatial(F, v, s);
-        before = s;  // unpack_spatial projects onto the yield surface itself
-      }
+      if (spatial) st = material.unpack_spatial(F, v, s);
     }
-    if (!spatial) {
-      s = Material::unpack(v);
-      before = s;
-      st = material.project_to_yield_surface(F, s);
-    }
+    if (!spatial) s = Material::unpack(v);
+    const State before = s;
+    if (st == MaterialStatus::ok) st = material.project_to_yield_surface(F, s);
     if (st != MaterialStatus::ok)
       raise("history transfer: the state fitted at new integration point ", q, " (", new_X.col(q).transpose(),
             ") cannot be made admissible: ", to_string(st));

@@ -256,8 +256,8 @@ class J2FiniteStrain {
   }
   /// Inverse of pack_spatial at the deformation `F` of the new point: the deviatoric elastic
   /// strain (so the deviatoric stress) is kept, the volumetric part becomes `ln det F`
-  /// (plastic flow is isochoric, `det C_p^{-1} = 1`), and the state is then projected onto the
-  /// yield surface (project_to_yield_surface) in case the interpolation overshot it.
+  /// (plastic flow is isochoric, `det C_p^{-1} = 1`). Follow it by project_to_yield_surface after an
+  /// interpolation, which may have overshot the yield surface.
   MaterialStatus unpack_spatial(const Mat<3>& F, const std::array<double, history_size>& v,
                                 State& s) const noexcept {
     double J = 0.0;
@@ -271,7 +271,6 @@ class J2FiniteStrain {
     State t;
     t.eps_p = std::max(v[6], 0.0);
     if (!store_metric(F.inverse() * e.vectors, e.values, t)) return MaterialStatus::return_mapping_failed;
-    if (const MaterialStatus st = project_to_yield_surface(F, t); st != MaterialStatus::ok) return st;
     s = t;
     return MaterialStatus::ok;
   }
