@@ -130,7 +130,8 @@ RunResult run(const Options& o, const Problem& p) {
       if (rep.adapt.changed)
         changes = "  [+" + std::to_string(rep.adapt.converted + rep.adapt.closure_converted) + " EFG, " +
                   std::to_string(rep.adapt.refined) + " refined, +" + std::to_string(rep.adapt.nodes_added) +
-                  " nodes]";
+                  " nodes, equilibrium " + std::to_string(rep.adapt.equilibrium.iterations) + " iterations" +
+                  (rep.adapt.resolved ? ", step solved again" : "") + "]";
       if (rep.adapt.rejected)
         changes = "  [adaptation rejected, previous discretisation kept: " + rep.adapt.failure + "]";
       std::printf(
@@ -141,6 +142,17 @@ RunResult run(const Options& o, const Problem& p) {
           rep.solve.cutbacks ? (" (" + std::to_string(rep.solve.cutbacks) + " cut-backs)").c_str() : "",
           eta_text, static_cast<long>(solver.num_nodes()), static_cast<long>(solver.num_fe_cells()),
           static_cast<long>(solver.num_efg_cells()), secs, changes.c_str());
+    }
+    if (o.verbose && !o.quiet) {
+      const auto sequence = [](const char* what, const meld::NewtonReport& nr) {
+        std::printf("    %s:", what);
+        for (double r : nr.residuals) std::printf(" %.2e", r);
+        std::printf("\n");
+      };
+      sequence("relative residuals", rep.solve.last);
+      if (rep.adapt.resolved)
+        std::printf("    equilibrium failed: %s\n", rep.adapt.equilibrium_failure.c_str());
+      if (rep.adapt.changed) sequence("equilibrium, relative residuals", rep.adapt.equilibrium.last);
     }
     std::fflush(stdout);
   }

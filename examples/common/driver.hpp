@@ -22,12 +22,14 @@ namespace example {
 struct Options {
   int steps = 15;
   int refine = 0;
+  std::vector<int> divisions;  // --divisions A[,B]: the example's mesh divisions instead of --refine
   bool adapt = true;
   std::filesystem::path output;
   std::string solver = "auto";
   std::string family = "maxent";
   bool fbar = false;  // fully integrated hex8 as in the seed paper; the EFG zone relieves its locking
   bool quiet = false;
+  bool verbose = false;  // Newton's residual sequences after each progress line
   bool vtu = true;
   bool has_efg_region = false;
   std::array<double, 6> efg_region{};    // xmin, ymin, zmin, xmax, ymax, zmax
@@ -43,6 +45,10 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
   os << "usage: " << prog << " [options]\n"
      << "  --steps N        number of equal load steps (default " << d.steps << ")\n"
      << "  --refine LEVEL   uniform mesh refinement level, each level 2^3 times the elements (default 0)\n"
+     << "  --divisions A[,B]\n"
+     << "                   mesh divisions instead of --refine (plate: in-plane factor A and B layers\n"
+     << "                   through the half thickness, level L is 2^L,2^(L+1); footing: A cells per\n"
+     << "                   direction, a multiple of 4, level L is 8*2^L)\n"
      << "  --no-adapt       keep the initial discretisation (no FE-to-EFG conversion or refinement)\n"
      << "  --output DIR     where reaction.csv, reaction.svg and the VTU/PVD files go (default "
      << d.output.string() << ")\n"
@@ -57,7 +63,8 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      <<
 #endif
       "  (default auto: lu, which the unsymmetric\n"
-     << "                   tangents of F-bar and of the consistently integrated EFG zone need)\n"
+     << "                   tangents of F-bar and of the consistently integrated EFG zone need; ldlt\n"
+     << "                   for a fixed all-FE run without F-bar, whose tangent is symmetric)\n"
      << "  --efg-region xmin,ymin,zmin,xmax,ymax,zmax\n"
      << "                   elements whose centroid lies in this box start as EFG background cells\n"
      << "  --family NAME    maxent | mls, shape functions of the EFG zone (default maxent)\n"
@@ -76,6 +83,7 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "  --no-fbar        fully integrated hex8 (the default)\n"
      << "  --no-vtu         skip the VTU/PVD files\n"
      << "  --quiet          no progress lines\n"
+     << "  --verbose        the relative residuals of every Newton iteration after each progress line\n"
      << "  --help           this text\n";
 }
 
@@ -101,6 +109,21 @@ inline Options parse(int argc, char** argv, Options o) {
       o.steps = integer(i, 1, 100000);
     } else if (a == "--refine") {
       o.refine = integer(i, 0, 4);
+    } else if (a == "--divisions") {
+      const std::string v = value(i);
+      o.divisions.clear();
+      std::size_t pos = 0;
+      while (true) {
+        const auto end = v.find(',', pos);
+        const std::string part = v.substr(pos, end == std::string::npos ? std::string::npos : end - pos);
+        char* stop = nullptr;
+        const long x = std::strtol(part.c_str(), &stop, 10);
+        if (part.empty() || *stop != '\0' || x < 1 || x > 512 || o.divisions.size() == 2)
+          meld::raise("--divisions expects one or two comma-separated integers from 1 to 512, got '", v, "'");
+        o.divisions.push_back(static_cast<int>(x));
+        if (end == std::string::npos) break;
+        pos = end + 1;
+      }
     } else if (a == "--no-adapt") {
       o.adapt = false;
     } else if (a == "--output") {
@@ -163,12 +186,18 @@ inline Options parse(int argc, char** argv, Options o) {
       o.vtu = false;
     } else if (a == "--quiet") {
       o.quiet = true;
+    } else if (a == "--verbose") {
+      o.verbose = true;
     } else {
       meld::raise("unknown option '", a, "' (see --help)");
     }
   }
-  // UMFPACK was measured no faster than SparseLU on the adaptive runs (docs/benchmarks.md): auto is lu.
-  if (o.solver == "auto") o.solver = "lu";
+  // auto: the tangent of fully integrated hex8 is symmetric (tests/solve/test_tangent_properties.cpp),
+  // so a fixed all-FE run without F-bar takes LDL^T; F-bar and the VCI of an EFG zone (which an
+  // adaptive run or a saved discretisation may have) make it unsymmetric: SparseLU. (UMFPACK was
+  // measured slower than SparseLU on the EFG tangents, docs/benchmarks.md.)
+  if (o.solver == "auto")
+    o.solver = (!o.adapt && !o.fbar && !o.has_efg_region && o.discretisation.empty()) ? "ldlt" : "lu";
   if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
     meld::raise("--solver ", o.solver,
                 ": the F-bar tangent is unsymmetric, use --solver lu (or leave F-bar off)");

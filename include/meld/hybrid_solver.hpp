@@ -61,6 +61,10 @@ struct AdaptReport {
   Index skipped = 0;  ///< marked cells left alone because of the refinement limits
   TransferReport transfer;
   StepReport equilibrium;  ///< the Newton iterations that restored equilibrium (or re-solved the step)
+  /// Newton could not restore equilibrium in place (`equilibrium_failure` says why) and the step was
+  /// solved again from its transferred start; `equilibrium` counts both attempts.
+  bool resolved = false;
+  std::string equilibrium_failure;
   /// Equilibrium could not be restored on the new discretisation (nor the step re-solved): the
   /// previous discretisation and its converged state were reinstated; `failure` says why.
   bool rejected = false;
@@ -410,6 +414,8 @@ class HybridSolver {
         u_begin_ = engine_->displacement();
         states_begin_ = engine_->states();
         const auto r = engine_->advance(lambda, step);
+        // Its increment holds the correction of the transferred start: no base for extrapolation.
+        engine_->forget_increment();
         rep.equilibrium.iterations += r.iterations;
         rep.equilibrium.cutbacks += r.cutbacks;
         rep.equilibrium.substeps += r.substeps;
@@ -432,6 +438,8 @@ class HybridSolver {
         rep.equilibrium.last = std::move(nr);
         return rep;
       }
+      rep.resolved = true;
+      rep.equilibrium_failure = nr.failure;
       try {
         // A bounded attempt: each failed sub-step costs a full Newton loop on the new discretisation.
         engine_->newton_params().max_cutbacks = std::min(newton.max_cutbacks, 1);

@@ -150,6 +150,16 @@ TEST_CASE("footing mesh: 8x8x8 grid with the footing under the corner") {
   CHECK(meld::footing_mesh(1).num_nodes() == 17 * 17 * 17);
 }
 
+TEST_CASE("footing mesh with any multiple of 4 cells per direction; other counts are refused") {
+  const auto m = meld::footing_mesh_cells(12);
+  CHECK(m.num_nodes() == 13 * 13 * 13);
+  CHECK(m.node_set("footing").size() == 16);  // 4 x 4 surface nodes on 0 <= x, y <= 1
+  CHECK(mesh_volume(m) == doctest::Approx(64.0));
+  CHECK_THROWS_WITH_AS(meld::footing_mesh_cells(10), doctest::Contains("not a grid line of 10 cells"),
+                       meld::Error);
+  CHECK_THROWS_WITH_AS(meld::footing_mesh_cells(0), doctest::Contains("cells per direction"), meld::Error);
+}
+
 TEST_CASE("mesh validation names the element or node that is wrong") {
   auto base = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(1, 1, 1), {2, 1, 1});
   {

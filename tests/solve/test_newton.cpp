@@ -8,6 +8,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <string>
 
 namespace {
@@ -188,4 +189,81 @@ TEST_CASE("unloading is a step like any other: a small unloading from a plastic 
         same && loaded[q].eps_p == solver.states()[q].eps_p && loaded[q].Cp_inv == solver.states()[q].Cp_inv;
   CHECK(same);
   check_converged_state(solver, plate);
+}
+
+TEST_CASE("linear extrapolation of the last increment: the same equilibrium states in fewer iterations") {
+  Plate a(meld::plate_with_hole_mesh(0), true), b(meld::plate_with_hole_mesh(0), true);
+  auto& extrapolating = build_plate(a);
+  auto& tangent = build_plate(b, {.extrapolate = false});
+  int its_extrapolated = 0, its_tangent = 0;
+  // Steps 1-3 (past the peak load, the plastic zone flowing): neither run cuts a step back, so both
+  // solve the same incremental problems and must reach the same states.
+  for (int step = 1; step <= 3; ++step) {
+    const auto ra = extrapolating.advance(step / 15.0, step);
+    const auto rb = tangent.advance(step / 15.0, step);
+    REQUIRE(ra.cutbacks == 0);
+    REQUIRE(rb.cutbacks == 0);
+    MESSAGE("step " << step << ": " << ra.iterations << " iterations extrapolated, " << rb.iterations
+                    << " from the tangent predictor");
+    if (step > 1) its_extrapolated += ra.iterations, its_tangent += rb.iterations;
+    const double fa = extrapolating.reaction(a.mesh.node_set("load"))[1];
+    const double fb = tangent.reaction(b.mesh.node_set("load"))[1];
+    CHECK(fa == doctest::Approx(fb).epsilon(1e-8));
+    CHECK((extrapolating.displacement() - tangent.displacement()).norm() <=
+          1e-8 * tangent.displacement().norm());
+  }
+  // Step 1 has no previous increment: both use the tangent predictor.
+  CHECK(its_extrapolated < its_tangent);
+  check_converged_state(extrapolating, a);
+}
+
+TEST_CASE("equilibrate removes a large out-of-balance force in stages when one Newton solve cannot") {
+  // Elastic (sigma_y out of reach), so equilibrium at a load factor is unique: from a displaced
+  // state the solver must return to the displacement of the converged step.
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  const meld::J2FiniteStrain elastic({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e9});
+  const auto& m = plate.mesh;
+  auto& solver = plate.build({meld::Dirichlet<3>::fixed("symmetry_x", m.node_set("symmetry_x"), 0),
+                              meld::Dirichlet<3>::fixed("symmetry_y", m.node_set("symmetry_y"), 1),
+                              meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
+                              meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, plate_stretch)},
+                             elastic);
+  REQUIRE(solver.advance(1.0 / 15, 1).last.converged);
+  const Eigen::VectorXd u_eq = solver.displacement();
+  Eigen::VectorXd u = u_eq;
+  for (meld::Index i = 0; i < m.num_nodes(); ++i)
+    for (int k = 0; k < 3; ++k)
+      if (solver.dofs().eq(i * 3 + k) >= 0)
+        u[i * 3 + k] += 0.004 * std::sin(3.0 * m.nodes(0, i) + k) * std::cos(2.0 * m.nodes(1, i));
+  const auto states = solver.states();
+  SUBCASE("in one Newton solve") {
+    solver.set_state(u, states, solver.load_factor());
+    const auto r = solver.equilibrate();
+    MESSAGE("one stage: " << r.iterations << " iterations, |u - u_eq| / |u_eq| = "
+                          << (solver.displacement() - u_eq).norm() / u_eq.norm()
+                          << " (perturbed: " << (u - u_eq).norm() / u_eq.norm() << ")");
+    CHECK(r.converged);
+    CHECK((solver.displacement() - u_eq).norm() <= 1e-7 * u_eq.norm());
+  }
+  SUBCASE("in stages, four iterations each") {
+    // One solve needs five iterations for this out-of-balance force (above), half of it fewer.
+    solver.newton_params().max_iterations = 4;
+    solver.set_state(u, states, solver.load_factor());
+    const auto r = solver.equilibrate();
+    MESSAGE("stages of at most 4 iterations: " << r.iterations << " iterations in all");
+    CHECK(r.converged);
+    CHECK(r.iterations > 4);  // more than one stage was needed
+    CHECK((solver.displacement() - u_eq).norm() <= 1e-7 * u_eq.norm());
+    check_converged_state(solver, plate);
+  }
+  SUBCASE("a failure keeps the state that was set") {
+    solver.newton_params().max_iterations = 1;
+    solver.newton_params().max_cutbacks = 2;
+    solver.set_state(u, states, solver.load_factor());
+    const auto r = solver.equilibrate();
+    MESSAGE("error: " << r.failure);
+    CHECK_FALSE(r.converged);
+    CHECK(r.failure.find("equilibrium not restored") != std::string::npos);
+    CHECK((solver.displacement() - u).cwiseAbs().maxCoeff() == 0.0);
+  }
 }

@@ -314,14 +314,20 @@ inline Mesh<2> ring_sector_mesh_2d(double a, double b, int n_r, int n_theta,
   return m;
 }
 
-/// Soil block of the footing problem (DESIGN 10.2): `0 <= x, y <= 4`, `-4 <= z <= 0`, a uniform grid
-/// of 8 * 2^refine cells per direction (level 0: 729 nodes). Face / node sets: `cut_x` (x = 0),
-/// `cut_y` (y = 0), `roller_x` (x = 4), `roller_y` (y = 4), `base` (z = -4), `surface` (z = 0), and
-/// the node set `footing`: surface nodes with x <= 1 and y <= 1.
-inline Mesh<3> footing_mesh(int refine = 0, double size = 4.0, double footing_width = 1.0) {
-  if (refine < 0 || refine > 5) raise("footing_mesh: refinement level must be 0..5, got ", refine);
-  const int n = 8 << refine;
-  auto m = box_mesh<3>(Vec<3>(0, 0, -size), Vec<3>(size, size, 0), {n, n, n});
+/// Soil block of the footing problem (DESIGN 10.2): `0 <= x, y <= size`, `-size <= z <= 0`, a uniform
+/// grid of `cells` cells per direction. The footing edge `x = footing_width` (and `y`) must be a grid
+/// line. Face / node sets: `cut_x` (x = 0), `cut_y` (y = 0), `roller_x` (x = size), `roller_y`
+/// (y = size), `base` (z = -size), `surface` (z = 0), and the node set `footing`: surface nodes with
+/// x <= footing_width and y <= footing_width.
+inline Mesh<3> footing_mesh_cells(int cells, double size = 4.0, double footing_width = 1.0) {
+  if (cells < 1 || cells > 512) raise("footing_mesh: cells per direction must be 1..512, got ", cells);
+  if (!(size > 0.0 && footing_width > 0.0 && footing_width < size))
+    raise("footing_mesh: need 0 < footing width < size, got ", footing_width, " and ", size);
+  const double lines = footing_width / size * cells;
+  if (std::abs(lines - std::round(lines)) > 1e-9 * cells)
+    raise("footing_mesh: the footing edge x = ", footing_width, " is not a grid line of ", cells,
+          " cells over ", size, " (cells must be a multiple of ", size / footing_width, ")");
+  auto m = box_mesh<3>(Vec<3>(0, 0, -size), Vec<3>(size, size, 0), {cells, cells, cells});
   const std::pair<const char*, const char*> names[] = {{"xmin", "cut_x"},    {"ymin", "cut_y"},
                                                        {"xmax", "roller_x"}, {"ymax", "roller_y"},
                                                        {"zmin", "base"},     {"zmax", "surface"}};
@@ -336,6 +342,13 @@ inline Mesh<3> footing_mesh(int refine = 0, double size = 4.0, double footing_wi
   for (Index i : m.node_sets["surface"])
     if (m.nodes(0, i) <= footing_width + tol && m.nodes(1, i) <= footing_width + tol) footing.push_back(i);
   return m;
+}
+
+/// The footing block at refinement level `refine`: 8 * 2^refine cells per direction (level 0: 729
+/// nodes); see meld::footing_mesh_cells.
+inline Mesh<3> footing_mesh(int refine = 0, double size = 4.0, double footing_width = 1.0) {
+  if (refine < 0 || refine > 5) raise("footing_mesh: refinement level must be 0..5, got ", refine);
+  return footing_mesh_cells(8 << refine, size, footing_width);
 }
 
 }  // namespace meld

@@ -249,15 +249,33 @@ class Cholmod
 
 #if defined(MELD_HAVE_UMFPACK)
 /// Multifrontal sparse LU from SuiteSparse UMFPACK (through Eigen's UmfPackSupport), when present:
-/// the same systems as meld::SparseLU (unsymmetric, indefinite), several times faster on the
-/// wider EFG rows because its dense frontal kernels run on BLAS.
+/// the same systems as meld::SparseLU (unsymmetric, indefinite); its dense frontal kernels run on
+/// BLAS. The tangents are structurally symmetric with a non-zero diagonal, so the symmetric strategy
+/// (AMD on A + A^T, diagonal pivots preferred) is the default; UMFPACK's automatic choice may take
+/// the unsymmetric one (COLAMD) on the VCI tangent of an EFG zone, with several times the fill.
 class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix<double>>> {
  public:
-  struct Params {};
+  struct Params {
+    bool symmetric_strategy = true;  ///< false: UMFPACK_STRATEGY_AUTO
+  };
   static constexpr std::string_view name = "umfpack";
   static constexpr bool symmetric_only = false;
-  Umfpack() = default;
-  explicit Umfpack(Params) {}
+  Umfpack() : Umfpack(Params{}) {}
+  explicit Umfpack(Params p) : p_(p) { configure(); }
+  Umfpack(const Umfpack& o) : DirectSolver(o), p_(o.p_) { configure(); }
+  Umfpack& operator=(const Umfpack& o) {
+    DirectSolver::operator=(o);
+    p_ = o.p_;
+    configure();
+    return *this;
+  }
+
+ private:
+  void configure() {
+    s_.umfpackControl()(UMFPACK_STRATEGY) =
+        p_.symmetric_strategy ? UMFPACK_STRATEGY_SYMMETRIC : UMFPACK_STRATEGY_AUTO;
+  }
+  Params p_;
 };
 static_assert(LinearSolver<Umfpack>);
 #endif

@@ -11,6 +11,7 @@
 #include <meld/core/error.hpp>
 #include <meld/solve/linear_solvers.hpp>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <functional>
@@ -48,6 +49,16 @@ struct NewtonParams {
   double divergence_factor = 1e4;  ///< residual growth over the first one that counts as divergence
   int line_search_trials = 8;      ///< energy line-search trials per iteration (0: plain Newton)
   double line_search_ratio = 0.8;  ///< accept a step when |G(s)| <= ratio |G(0)|
+  /// Start each Newton solve from the last converged increment scaled to the new load increment
+  /// (linear extrapolation, as commercial codes do by default), prescribed values set exactly; the
+  /// tangent predictor (K du = -K_fc du_c) when there is no previous increment in the same direction
+  /// (first step, unloading, after set_state) or when a material point fails at the extrapolated
+  /// displacement. The converged answer is the same; only the iterate path differs.
+  bool extrapolate = true;
+  /// Iterations per stage of equilibrate() before that stage is bisected (at most max_iterations):
+  /// from a transferred state Newton either converges within a few iterations or not at all, and on
+  /// a refined EFG zone every iteration costs a factorisation.
+  int equilibrium_iterations = 10;
 };
 
 /// What happened in one Newton solve (one sub-step).
@@ -119,15 +130,21 @@ class StaticSolver {
   NewtonParams& newton_params() { return params_; }
   const SolverTimings& timings() const { return timings_; }
 
-  /// Replace the converged state (used by history transfer after a change of discretisation).
+  /// Replace the converged state (used by history transfer after a change of discretisation). The
+  /// next step starts from the tangent predictor (the last increment is forgotten).
   void set_state(Eigen::VectorXd u, std::vector<State> states, double lambda) {
     MELD_ASSERT(u.size() == dofs_.num_dofs() && static_cast<Index>(states.size()) == points_->size(),
                 "set_state sizes");
+    last_dlambda_ = 0.0;
     u_ = std::move(u);
     state_ = std::move(states);
     trial_ = state_;
     lambda_ = lambda;
   }
+
+  /// Start the next step from the tangent predictor (after a step that is not representative of the
+  /// next one, such as a step solved again from a transferred state).
+  void forget_increment() { last_dlambda_ = 0.0; }
 
   /// Sum of the internal nodal forces over `nodes` (the reaction on a node set), `Dim` components.
   Vec<Dim> reaction(const std::vector<Index>& nodes) const {
@@ -137,19 +154,69 @@ class StaticSolver {
   }
 
   /// Restore equilibrium at the current load factor (after a change of discretisation and a
-  /// history transfer, set_state): Newton iterations with the prescribed values of the current load
-  /// factor. On failure the state set before is kept and the report says why.
+  /// history transfer, set_state). The out-of-balance force `r_0` of the transferred state is removed
+  /// in stages: Newton solves `f_int(u) = (1 - mu) r_0` on the free DOFs for mu = 1 first and, when
+  /// that fails, bisects mu as advance() bisects a load step (at most max_cutbacks times), committing
+  /// the history after every converged stage; each stage gets NewtonParams::equilibrium_iterations.
+  /// On failure the state set before is kept and the report says why; its iterations count every
+  /// attempt.
   NewtonReport equilibrate() {
-    NewtonReport nr = newton(lambda_);
-    if (nr.converged) {
-      state_ = trial_;
-    } else {
+    struct Limit {  // NewtonParams::equilibrium_iterations for the stages, restored on every return
+      NewtonParams& p;
+      int saved;
+      ~Limit() { p.max_iterations = saved; }
+    } limit{params_, params_.max_iterations};
+    params_.max_iterations = std::min(params_.max_iterations, params_.equilibrium_iterations);
+    const Eigen::VectorXd u_start = u_;
+    const std::vector<State> state_start = state_;
+    trial_ = state_;
+    const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+    trial_ = state_;
+    NewtonReport total;
+    if (!a.ok()) {
+      total.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
+      return total;
+    }
+    Eigen::VectorXd r0(dofs_.num_equations());
+    for (Index d = 0; d < dofs_.num_dofs(); ++d)
+      if (dofs_.eq(d) >= 0) r0[dofs_.eq(d)] = f_int_[d];
+    double mu = 0.0, dmu = 1.0;
+    int depth = 0, cutbacks = 0;
+    Eigen::VectorXd f_ext;
+    while (mu < 1.0) {
+      const double to = std::min(1.0, mu + dmu);
+      f_ext = (1.0 - to) * r0;
+      NewtonReport nr = newton(lambda_, to < 1.0 ? &f_ext : nullptr);
+      total.iterations += nr.iterations;
+      if (nr.converged) {
+        state_ = trial_;
+        mu = to;
+        total.converged = to >= 1.0;
+        total.residuals = std::move(nr.residuals);
+        total.energies = std::move(nr.energies);
+        total.step_lengths = std::move(nr.step_lengths);
+        total.plastic_points = std::move(nr.plastic_points);
+        if (depth > 0) --depth, dmu *= 2.0;
+        continue;
+      }
       u_ = u_converged_;
       trial_ = state_;
-      assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
-      trial_ = state_;
+      if (++cutbacks > params_.max_cutbacks || ++depth > params_.max_cutbacks) {
+        total.converged = false;
+        total.failure =
+            detail::cat("equilibrium not restored: ", nr.failure, " (after ", cutbacks - 1,
+                        " bisections of the out-of-balance force, ", mu * 100.0, " % of it removed)");
+        total.residuals = std::move(nr.residuals);
+        u_ = u_start;
+        state_ = state_start;
+        trial_ = state_;
+        assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+        trial_ = state_;
+        return total;
+      }
+      dmu *= 0.5;
     }
-    return nr;
+    return total;
   }
 
   /// Advance the load factor to `lambda_target` (up or down: unloading is a step like any other),
@@ -168,6 +235,8 @@ class StaticSolver {
       NewtonReport nr = newton(to);
       rep.iterations += nr.iterations;
       if (nr.converged) {
+        last_increment_ = u_ - u_converged_;
+        last_dlambda_ = to - lambda_;
         lambda_ = to;
         state_ = trial_;
         ++rep.substeps;
@@ -190,8 +259,9 @@ class StaticSolver {
     return rep;
   }
 
-  /// Newton-Raphson from the converged state at the current load factor to `lambda_to`.
-  NewtonReport newton(double lambda_to) {
+  /// Newton-Raphson from the converged state at the current load factor to `lambda_to`; with
+  /// `f_ext` (one entry per equation), equilibrium with those forces on the free DOFs.
+  NewtonReport newton(double lambda_to, const Eigen::VectorXd* f_ext = nullptr) {
     NewtonReport r;
     u_converged_ = u_;
     // Prescribed increments on the constrained DOFs.
@@ -201,6 +271,15 @@ class StaticSolver {
         const Index d = I * Dim + bc.component;
         du_c[d] = bc.value(lambda_to, X_.col(I)) - u_[d];
       }
+    // Linear extrapolation of the last converged increment (NewtonParams::extrapolate).
+    const double dl = lambda_to - lambda_;
+    bool extrapolated =
+        params_.extrapolate && dl * last_dlambda_ > 0.0 && last_increment_.size() == u_.size();
+    if (extrapolated) {
+      u_ += (dl / last_dlambda_) * last_increment_;
+      for (const auto& bc : bcs_)
+        for (Index I : bc.nodes) u_[I * Dim + bc.component] = bc.value(lambda_to, X_.col(I));
+    }
     Eigen::VectorXd kdu, du, rhs;
     Eigen::VectorXd u_base, step = Eigen::VectorXd::Zero(dofs_.num_dofs());  // u = u_base + s * step
     const Index neq = dofs_.num_equations();
@@ -210,7 +289,8 @@ class StaticSolver {
     double s_fail = 2.0, s_ok = 0.0;
     int searches = 0;
     for (int it = 0; it <= params_.max_iterations; ++it) {
-      const bool predictor = it == 0;
+      const bool first = it == 0;
+      const bool predictor = first && !extrapolated;
       auto clock = std::chrono::steady_clock::now();
       const auto lap = [&clock] {
         const auto now = std::chrono::steady_clock::now();
@@ -221,14 +301,20 @@ class StaticSolver {
       const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute,
                                           predictor ? &du_c : nullptr, predictor ? &kdu : nullptr);
       timings_.assembly += lap();
+      if (first && extrapolated && !a.ok()) {  // back to the tangent predictor
+        extrapolated = false;
+        u_ = u_converged_;
+        --it;
+        continue;
+      }
       // Line search on the last correction: back off when a material point fails, and (Crisfield's
       // energy line search) when the residual along the correction has not dropped enough,
       // G(s) = step . r(u_base + s step) against G(0).
-      if (!predictor && searches < params_.line_search_trials) {
+      if (!first && searches < params_.line_search_trials) {
         double g = 0.0;
         if (a.ok())
           for (Index d = 0; d < dofs_.num_dofs(); ++d)
-            if (dofs_.eq(d) >= 0) g -= step[d] * f_int_[d];
+            if (const Index q = dofs_.eq(d); q >= 0) g += step[d] * ((f_ext ? (*f_ext)[q] : 0.0) - f_int_[d]);
         const bool failed = !a.ok() || !std::isfinite(g);
         if (failed)
           s_fail = std::min(s_fail, s);
@@ -248,7 +334,7 @@ class StaticSolver {
             continue;
           }
         }
-      } else if (!predictor && !a.ok() && s_ok > 0.0 && s != s_ok) {
+      } else if (!first && !a.ok() && s_ok > 0.0 && s != s_ok) {
         // Out of trials on a failing step length: fall back to the last one that worked.
         s = s_ok;
         u_ = u_base + s * step;
@@ -259,10 +345,12 @@ class StaticSolver {
         r.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
         return r;
       }
-      // Residual on the free DOFs (no external forces: the loading is by prescribed displacements).
+      // Residual on the free DOFs (no external forces: the loading is by prescribed displacements,
+      // f_ext only while equilibrate() removes an out-of-balance force in stages).
       rhs.resize(neq);
       for (Index d = 0; d < dofs_.num_dofs(); ++d)
         if (dofs_.eq(d) >= 0) rhs[dofs_.eq(d)] = -f_int_[d];
+      if (f_ext) rhs += *f_ext;
       double ref = 0.0, free_norm = rhs.norm();
       for (Index d = 0; d < dofs_.num_dofs(); ++d)
         if (dofs_.eq(d) < 0) ref += f_int_[d] * f_int_[d];
@@ -340,6 +428,8 @@ class StaticSolver {
   Eigen::VectorXd u_, u_converged_, f_int_;
   std::vector<State> state_, trial_;
   double lambda_ = 0.0;
+  Eigen::VectorXd last_increment_;  ///< u after minus u before the last converged (sub-)step
+  double last_dlambda_ = 0.0;       ///< its load-factor increment (0: none)
   SolverTimings timings_;
 };
 
