@@ -1,7 +1,12 @@
 #!/usr/bin/env bash
 # Install the Debian 12 packages meld needs to build its tests, examples and benchmarks.
 set -euo pipefail
-packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev)
+# SuiteSparse (CHOLMOD, UMFPACK) on OpenBLAS is optional for the library (found with find_package,
+# switched off when absent); installed here because the examples' default solver for unsymmetric
+# tangents is UMFPACK when present, about 3 times faster than Eigen's SparseLU on refined EFG zones.
+# OpenBLAS's OpenMP variant shares meld's OpenMP threads instead of starting its own.
+packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev
+  libsuitesparse-dev libopenblas-openmp-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

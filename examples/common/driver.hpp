@@ -62,9 +62,10 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
       " | umfpack"
      <<
 #endif
-      "  (default auto: lu, which the unsymmetric\n"
-     << "                   tangents of F-bar and of the consistently integrated EFG zone need; ldlt\n"
-     << "                   for a fixed all-FE run without F-bar, whose tangent is symmetric)\n"
+      "  (default auto: umfpack where SuiteSparse was found,\n"
+     << "                   else lu, for the unsymmetric tangents of F-bar and of the consistently\n"
+     << "                   integrated EFG zone; ldlt for a fixed all-FE run without F-bar, whose\n"
+     << "                   tangent is symmetric)\n"
      << "  --efg-region xmin,ymin,zmin,xmax,ymax,zmax\n"
      << "                   elements whose centroid lies in this box start as EFG background cells\n"
      << "  --family NAME    maxent | mls, shape functions of the EFG zone (default maxent)\n"
@@ -194,10 +195,17 @@ inline Options parse(int argc, char** argv, Options o) {
   }
   // auto: the tangent of fully integrated hex8 is symmetric (tests/solve/test_tangent_properties.cpp),
   // so a fixed all-FE run without F-bar takes LDL^T; F-bar and the VCI of an EFG zone (which an
-  // adaptive run or a saved discretisation may have) make it unsymmetric: SparseLU. (UMFPACK was
-  // measured slower than SparseLU on the EFG tangents, docs/benchmarks.md.)
-  if (o.solver == "auto")
-    o.solver = (!o.adapt && !o.fbar && !o.has_efg_region && o.discretisation.empty()) ? "ldlt" : "lu";
+  // adaptive run or a saved discretisation may have) make it unsymmetric: UMFPACK where SuiteSparse
+  // was found (about 3 times faster than SparseLU on the refined EFG zones, docs/benchmarks.md),
+  // else SparseLU.
+  if (o.solver == "auto") {
+#if defined(MELD_HAVE_UMFPACK)
+    const char* lu = "umfpack";
+#else
+    const char* lu = "lu";
+#endif
+    o.solver = (!o.adapt && !o.fbar && !o.has_efg_region && o.discretisation.empty()) ? "ldlt" : lu;
+  }
   if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
     meld::raise("--solver ", o.solver,
                 ": the F-bar tangent is unsymmetric, use --solver lu (or leave F-bar off)");
