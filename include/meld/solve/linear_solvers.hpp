@@ -19,9 +19,9 @@
 #endif
 #if defined(MELD_HAVE_UMFPACK)
 #include <Eigen/UmfPackSupport>
+#endif
 #if defined(MELD_HAVE_OPENMP)
 #include <omp.h>
-#endif
 #endif
 
 namespace meld {
@@ -122,6 +122,28 @@ class DirectSolver {
   EigenSolver s_;
   PatternKey key_;
   bool factored_ = false;
+};
+
+/// The OpenMP thread count for a scope, restored at its end: the SuiteSparse policies run their
+/// BLAS calls single-threaded (OpenBLAS's OpenMP variant follows the OpenMP thread count; their
+/// frontal and supernodal blocks are too small for threaded BLAS to pay, docs/benchmarks.md).
+struct BlasThreads {
+#if defined(MELD_HAVE_OPENMP)
+  int saved = 0;
+  explicit BlasThreads(int n) {
+    if (n > 0 && !omp_in_parallel()) {
+      saved = omp_get_max_threads();
+      omp_set_num_threads(n);
+    }
+  }
+  ~BlasThreads() {
+    if (saved > 0) omp_set_num_threads(saved);
+  }
+#else
+  explicit BlasThreads(int) {}
+#endif
+  BlasThreads(const BlasThreads&) = delete;
+  BlasThreads& operator=(const BlasThreads&) = delete;
 };
 
 }  // namespace detail
@@ -241,12 +263,31 @@ class ConjugateGradient {
 /// Positive definite only: past a limit point the factorisation fails and is reported as such.
 class Cholmod
     : public detail::DirectSolver<Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower>> {
+  using Base = detail::DirectSolver<Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower>>;
+
  public:
-  struct Params {};
+  struct Params {
+    int blas_threads = 1;  ///< OpenMP threads while CHOLMOD runs (0: leave the count alone)
+  };
   static constexpr std::string_view name = "cholmod";
   static constexpr bool symmetric_only = true;
   Cholmod() = default;
-  explicit Cholmod(Params) {}
+  explicit Cholmod(Params p) : p_(p) {}
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    detail::BlasThreads t(p_.blas_threads);
+    return Base::analyze(K);
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    detail::BlasThreads t(p_.blas_threads);
+    return Base::factorize(K);
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    detail::BlasThreads t(p_.blas_threads);
+    return Base::solve(b, x);
+  }
+
+ private:
+  Params p_;
 };
 #endif
 
@@ -256,10 +297,8 @@ class Cholmod
 /// BLAS. The tangents are structurally symmetric with a non-zero diagonal, so the symmetric strategy
 /// (AMD on A + A^T, diagonal pivots preferred) is the default; UMFPACK's automatic choice may take
 /// the unsymmetric one (COLAMD) on the VCI tangent of an EFG zone, with several times the fill.
-/// With OpenMP, UMFPACK runs with `blas_threads` OpenMP threads (OpenBLAS's OpenMP variant follows
-/// the OpenMP thread count): its frontal matrices are too small for threaded BLAS to pay, and on the
-/// 2-core machine two BLAS threads made the factorisation of the plate's refined stage 2-3 times
-/// slower (docs/benchmarks.md).
+/// With OpenMP, UMFPACK runs with `blas_threads` OpenMP threads (detail::BlasThreads): on the 2-core
+/// machine two BLAS threads made the factorisation of the plate's refined stage 2-3 times slower.
 class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix<double>>> {
   using Base = detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix<double>>>;
 
@@ -280,38 +319,19 @@ class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix
     return *this;
   }
   SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
-    Threads t(p_.blas_threads);
+    detail::BlasThreads t(p_.blas_threads);
     return Base::analyze(K);
   }
   SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
-    Threads t(p_.blas_threads);
+    detail::BlasThreads t(p_.blas_threads);
     return Base::factorize(K);
   }
   SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    Threads t(p_.blas_threads);
+    detail::BlasThreads t(p_.blas_threads);
     return Base::solve(b, x);
   }
 
  private:
-  /// The OpenMP thread count for a scope, restored at its end.
-  struct Threads {
-#if defined(MELD_HAVE_OPENMP)
-    int saved = 0;
-    explicit Threads(int n) {
-      if (n > 0 && !omp_in_parallel()) {
-        saved = omp_get_max_threads();
-        omp_set_num_threads(n);
-      }
-    }
-    ~Threads() {
-      if (saved > 0) omp_set_num_threads(saved);
-    }
-#else
-    explicit Threads(int) {}
-#endif
-    Threads(const Threads&) = delete;
-    Threads& operator=(const Threads&) = delete;
-  };
   void configure() {
     s_.umfpackControl()(UMFPACK_STRATEGY) =
         p_.symmetric_strategy ? UMFPACK_STRATEGY_SYMMETRIC : UMFPACK_STRATEGY_AUTO;
