@@ -88,42 +88,6 @@ SolverStatus direct_factorize(Eigen_solver& s, PatternKey& key, const Eigen::Spa
   return s.info() == Eigen::Success ? SolverStatus::ok : SolverStatus::factorization_failed;
 }
 
-/// Shared part of the direct solvers: symbolic analysis kept while the pattern is unchanged, a
-/// copy starts without a factorisation, failures are statuses.
-template <class EigenSolver>
-class DirectSolver {
- public:
-  DirectSolver() = default;
-  DirectSolver(const DirectSolver&) {}
-  DirectSolver& operator=(const DirectSolver&) {
-    key_ = {};
-    factored_ = false;
-    return *this;
-  }
-
-  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
-    s_.analyzePattern(K);
-    key_.set(K);
-    return SolverStatus::ok;
-  }
-  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
-    const auto st = direct_factorize(s_, key_, K);
-    factored_ = st == SolverStatus::ok;
-    return st;
-  }
-  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
-    x = s_.solve(b);
-    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
-                                                          : SolverStatus::factorization_failed;
-  }
-
- protected:
-  EigenSolver s_;
-  PatternKey key_;
-  bool factored_ = false;
-};
-
 /// The OpenMP thread count for a scope, restored at its end: the SuiteSparse policies run their
 /// BLAS calls single-threaded (OpenBLAS's OpenMP variant follows the OpenMP thread count; their
 /// frontal and supernodal blocks are too small for threaded BLAS to pay, docs/benchmarks.md).
@@ -144,6 +108,48 @@ struct BlasThreads {
 #endif
   BlasThreads(const BlasThreads&) = delete;
   BlasThreads& operator=(const BlasThreads&) = delete;
+};
+
+/// Shared part of the direct solvers: symbolic analysis kept while the pattern is unchanged, a
+/// copy starts without a factorisation, failures are statuses; `blas_threads_` > 0 runs every call
+/// with that many OpenMP threads (BlasThreads).
+template <class EigenSolver>
+class DirectSolver {
+ public:
+  DirectSolver() = default;
+  DirectSolver(const DirectSolver& o) : blas_threads_(o.blas_threads_) {}
+  DirectSolver& operator=(const DirectSolver& o) {
+    key_ = {};
+    factored_ = false;
+    blas_threads_ = o.blas_threads_;
+    return *this;
+  }
+
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    BlasThreads t(blas_threads_);
+    s_.analyzePattern(K);
+    key_.set(K);
+    return SolverStatus::ok;
+  }
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    BlasThreads t(blas_threads_);
+    const auto st = direct_factorize(s_, key_, K);
+    factored_ = st == SolverStatus::ok;
+    return st;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != s_.rows()) return SolverStatus::invalid;
+    BlasThreads t(blas_threads_);
+    x = s_.solve(b);
+    return (s_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
+                                                          : SolverStatus::factorization_failed;
+  }
+
+ protected:
+  EigenSolver s_;
+  PatternKey key_;
+  bool factored_ = false;
+  int blas_threads_ = 0;
 };
 
 }  // namespace detail
@@ -263,31 +269,14 @@ class ConjugateGradient {
 /// Positive definite only: past a limit point the factorisation fails and is reported as such.
 class Cholmod
     : public detail::DirectSolver<Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower>> {
-  using Base = detail::DirectSolver<Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower>>;
-
  public:
   struct Params {
     int blas_threads = 1;  ///< OpenMP threads while CHOLMOD runs (0: leave the count alone)
   };
   static constexpr std::string_view name = "cholmod";
   static constexpr bool symmetric_only = true;
-  Cholmod() = default;
-  explicit Cholmod(Params p) : p_(p) {}
-  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
-    detail::BlasThreads t(p_.blas_threads);
-    return Base::analyze(K);
-  }
-  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
-    detail::BlasThreads t(p_.blas_threads);
-    return Base::factorize(K);
-  }
-  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    detail::BlasThreads t(p_.blas_threads);
-    return Base::solve(b, x);
-  }
-
- private:
-  Params p_;
+  Cholmod() : Cholmod(Params{}) {}
+  explicit Cholmod(Params p) { blas_threads_ = p.blas_threads; }
 };
 #endif
 
@@ -300,8 +289,6 @@ class Cholmod
 /// With OpenMP, UMFPACK runs with `blas_threads` OpenMP threads (detail::BlasThreads): on the 2-core
 /// machine two BLAS threads made the factorisation of the plate's refined stage 2-3 times slower.
 class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix<double>>> {
-  using Base = detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix<double>>>;
-
  public:
   struct Params {
     bool symmetric_strategy = true;  ///< false: UMFPACK_STRATEGY_AUTO
@@ -318,21 +305,10 @@ class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix
     configure();
     return *this;
   }
-  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
-    detail::BlasThreads t(p_.blas_threads);
-    return Base::analyze(K);
-  }
-  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
-    detail::BlasThreads t(p_.blas_threads);
-    return Base::factorize(K);
-  }
-  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    detail::BlasThreads t(p_.blas_threads);
-    return Base::solve(b, x);
-  }
 
  private:
   void configure() {
+    blas_threads_ = p_.blas_threads;
     s_.umfpackControl()(UMFPACK_STRATEGY) =
         p_.symmetric_strategy ? UMFPACK_STRATEGY_SYMMETRIC : UMFPACK_STRATEGY_AUTO;
   }
