@@ -6,8 +6,8 @@
 //   BM_Solver/S/solve       one solve with the factors (CG: the preconditioned iterations)
 //   BM_Solver/lu_fbar/...   SparseLU on the unsymmetric F-bar tangent of the same mesh and state
 // S = ldlt (SimplicialLDLT), lu (SparseLU), cg (ConjugateGradient + incomplete Cholesky), and
-// cholmod (CHOLMOD supernodal LL^T) and umfpack / umfpack_fbar (UMFPACK multifrontal LU) when
-// meld was configured with them.
+// cholmod (CHOLMOD supernodal LL^T; cholmod_2 with two BLAS threads instead of one) and umfpack /
+// umfpack_fbar (UMFPACK multifrontal LU) when meld was configured with them.
 
 #include "plate_case.hpp"
 
@@ -38,6 +38,12 @@ const System& plate_system(bool fbar) {
   asmb.assemble(bench::plate_material, c.u_iterate, c.states(), trial, f);
   return cache[fbar] = System{asmb.matrix(), -c.dofs().restrict(f)};
 }
+
+#if defined(MELD_HAVE_CHOLMOD)
+struct CholmodTwoThreads : meld::Cholmod {
+  CholmodTwoThreads() : meld::Cholmod({.blas_threads = 2}) {}
+};
+#endif
 
 enum class Phase { analyze, factorize, solve };
 
@@ -91,6 +97,7 @@ void register_solver(const std::string& label, bool fbar) {
   register_solver<meld::ConjugateGradient>("cg", false);
 #if defined(MELD_HAVE_CHOLMOD)
   register_solver<meld::Cholmod>("cholmod", false);
+  register_solver<CholmodTwoThreads>("cholmod_2", false);
 #endif
   register_solver<meld::SparseLU>("lu_fbar", true);
 #if defined(MELD_HAVE_UMFPACK)

@@ -64,8 +64,8 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
 #endif
       "  (default auto: umfpack where SuiteSparse was found,\n"
      << "                   else lu, for the unsymmetric tangents of F-bar and of the consistently\n"
-     << "                   integrated EFG zone; ldlt for a fixed all-FE run without F-bar, whose\n"
-     << "                   tangent is symmetric)\n"
+     << "                   integrated EFG zone; cholmod where found, else ldlt, for a fixed all-FE\n"
+     << "                   run without F-bar, whose tangent is symmetric)\n"
      << "  --efg-region xmin,ymin,zmin,xmax,ymax,zmax\n"
      << "                   elements whose centroid lies in this box start as EFG background cells\n"
      << "  --family NAME    maxent | mls, shape functions of the EFG zone (default maxent)\n"
@@ -194,17 +194,23 @@ inline Options parse(int argc, char** argv, Options o) {
     }
   }
   // auto: the tangent of fully integrated hex8 is symmetric (tests/solve/test_tangent_properties.cpp),
-  // so a fixed all-FE run without F-bar takes LDL^T; F-bar and the VCI of an EFG zone (which an
-  // adaptive run or a saved discretisation may have) make it unsymmetric: UMFPACK where SuiteSparse
-  // was found (about 3 times faster than SparseLU on the refined EFG zones, docs/benchmarks.md),
-  // else SparseLU.
+  // so a fixed all-FE run without F-bar takes a Cholesky factorisation: CHOLMOD's supernodal one
+  // where SuiteSparse was found (about 3 times faster than Eigen's simplicial LDL^T on the 3905-node
+  // plate, docs/benchmarks.md), else LDL^T. F-bar and the VCI of an EFG zone (which an adaptive run
+  // or a saved discretisation may have) make it unsymmetric: UMFPACK where SuiteSparse was found
+  // (about 3 times faster than SparseLU on the refined EFG zones), else SparseLU.
   if (o.solver == "auto") {
 #if defined(MELD_HAVE_UMFPACK)
     const char* lu = "umfpack";
 #else
     const char* lu = "lu";
 #endif
-    o.solver = (!o.adapt && !o.fbar && !o.has_efg_region && o.discretisation.empty()) ? "ldlt" : lu;
+#if defined(MELD_HAVE_CHOLMOD)
+    const char* cholesky = "cholmod";
+#else
+    const char* cholesky = "ldlt";
+#endif
+    o.solver = (!o.adapt && !o.fbar && !o.has_efg_region && o.discretisation.empty()) ? cholesky : lu;
   }
   if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
     meld::raise("--solver ", o.solver,

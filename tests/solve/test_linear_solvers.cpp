@@ -1,6 +1,6 @@
 // The linear-solver policies on a plate tangent: the same solution from every solver, symbolic
 // analysis reused across factorisations, and an indefinite tangent (past a limit point) handled by
-// LDL^T and reported, not hidden, by the positive-definite solvers.
+// LDL^T (and CHOLMOD's LDL^T fallback) and reported, not hidden, by the positive-definite solvers.
 
 #include "solve_support.hpp"
 
@@ -106,9 +106,28 @@ TEST_CASE("an indefinite tangent: LDL^T solves it and counts the negative pivots
   REQUIRE(ldlt.factorize(K) == meld::SolverStatus::ok);
   CHECK(ldlt.negative_pivots() == 0);
 #if defined(MELD_HAVE_CHOLMOD)
-  meld::Cholmod chol;
-  REQUIRE(chol.analyze(Ks) == meld::SolverStatus::ok);
-  CHECK(chol.factorize(Ks) == meld::SolverStatus::factorization_failed);
-  CHECK(chol.solve(b, x) == meld::SolverStatus::invalid);
+  {
+    // Without the fallback, LL^T reports the indefinite matrix.
+    meld::Cholmod chol({.indefinite_fallback = false});
+    REQUIRE(chol.analyze(Ks) == meld::SolverStatus::ok);
+    CHECK(chol.factorize(Ks) == meld::SolverStatus::factorization_failed);
+    CHECK(chol.solve(b, x) == meld::SolverStatus::invalid);
+  }
+  {
+    // With it (the default), the same matrix is solved by CHOLMOD's LDL^T; a positive-definite one
+    // on the same pattern goes back to LL^T.
+    meld::Cholmod chol;
+    REQUIRE(chol.analyze(Ks) == meld::SolverStatus::ok);
+    REQUIRE(chol.factorize(Ks) == meld::SolverStatus::ok);
+    CHECK(chol.indefinite());
+    Eigen::VectorXd y;
+    REQUIRE(chol.solve(b, y) == meld::SolverStatus::ok);
+    CHECK((Ks * y - b).norm() <= 1e-10 * Ks.norm() * y.norm());
+    CHECK((y - x).norm() <= 1e-9 * x.norm());
+    REQUIRE(chol.factorize(K) == meld::SolverStatus::ok);
+    CHECK_FALSE(chol.indefinite());
+    REQUIRE(chol.solve(b, y) == meld::SolverStatus::ok);
+    CHECK((K * y - b).norm() <= 1e-10 * K.norm() * y.norm());
+  }
 #endif
 }

@@ -101,16 +101,55 @@ TEST_CASE("plate with a hole: Newton converges quadratically in plastic steps (F
   CHECK(C <= 10.0);
 }
 
-TEST_CASE("a step that Newton cannot take in one go is cut back and then converges") {
+TEST_CASE("a converged state is converged: the correction it would still need is negligible") {
+  // Convergence is declared on the residual and on the energy of the correction the current
+  // residual would need (NewtonParams::energy_tolerance); solve for that correction with the
+  // tangent of the converged state and check how little is left.
   Plate plate(meld::plate_with_hole_mesh(0), true);
-  auto& solver = build_plate(plate, {.max_iterations = 6});
-  // From the virgin state straight to u_y = 0.015 (past the peak load): six iterations are not
-  // enough for the whole increment, but they are for its parts.
+  auto& solver = build_plate(plate);
+  for (int step = 1; step <= 4; ++step) {
+    const Eigen::VectorXd u_before = solver.displacement();
+    const auto rep = solver.advance(step / 15.0, step);
+    REQUIRE(rep.last.converged);
+    const auto& dofs = solver.dofs();
+    const Eigen::VectorXd& f = solver.internal_force();
+    Eigen::VectorXd r(dofs.num_equations());
+    for (meld::Index d = 0; d < dofs.num_dofs(); ++d)
+      if (dofs.eq(d) >= 0) r[dofs.eq(d)] = -f[d];
+    meld::SparseLU lu;
+    Eigen::VectorXd du;
+    REQUIRE(lu.analyze(solver.assembler().matrix()) == meld::SolverStatus::ok);
+    REQUIRE(lu.factorize(solver.assembler().matrix()) == meld::SolverStatus::ok);
+    REQUIRE(lu.solve(r, du) == meld::SolverStatus::ok);
+    const double energy = std::abs(du.dot(r)) / std::abs(f.dot(solver.displacement()));
+    const Eigen::VectorXd increment = dofs.restrict(solver.displacement() - u_before);
+    const double move = du.norm() / increment.norm();
+    MESSAGE("step " << step << ": " << rep.iterations << " iterations, correction left |du| / |du_step| = "
+                    << move << ", energy " << energy << " of the internal work");
+    CHECK(energy <= 1e-13);
+    CHECK(move <= 1e-6);
+  }
+}
+
+TEST_CASE("a step that Newton cannot take in one go is cut back and then converges") {
+  // From the virgin state straight to u_y = 0.015 (past the peak load): with one iteration fewer
+  // than the whole increment needs, Newton fails on it but succeeds on its parts.
   const double lambda = 0.015 / plate_stretch;
+  int one_go = 0;
+  {
+    Plate free_plate(meld::plate_with_hole_mesh(0), true);
+    const auto r = build_plate(free_plate, {}).advance(lambda, 1);
+    REQUIRE(r.cutbacks == 0);
+    one_go = r.iterations;
+  }
+  const int limit = one_go - 1;
+  REQUIRE(limit >= 3);
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = build_plate(plate, {.max_iterations = limit});
   const auto rep = solver.advance(lambda, 1);
-  MESSAGE("one step to u_y = 0.015 with at most 6 iterations: " << rep.cutbacks << " cut-backs, "
-                                                                << rep.substeps << " sub-steps, "
-                                                                << rep.iterations << " iterations");
+  MESSAGE("one step to u_y = 0.015: " << one_go << " iterations in one go; with at most " << limit << ": "
+                                      << rep.cutbacks << " cut-backs, " << rep.substeps << " sub-steps, "
+                                      << rep.iterations << " iterations");
   CHECK(rep.cutbacks > 0);
   CHECK(rep.substeps > 1);
   CHECK(rep.last.converged);
@@ -245,14 +284,19 @@ TEST_CASE("equilibrate removes a large out-of-balance force in stages when one N
     CHECK(r.converged);
     CHECK((solver.displacement() - u_eq).norm() <= 1e-7 * u_eq.norm());
   }
-  SUBCASE("in stages, four iterations each") {
-    // One solve needs five iterations for this out-of-balance force (above), half of it fewer.
-    solver.newton_params().max_iterations = 4;
+  SUBCASE("in stages, one iteration fewer than one solve needs") {
+    // Half of the out-of-balance force needs fewer iterations than all of it.
+    solver.set_state(u, states, solver.load_factor());
+    const int one_solve = solver.equilibrate().iterations;
+    const int limit = one_solve - 1;
+    REQUIRE(limit >= 2);
+    solver.newton_params().max_iterations = limit;
     solver.set_state(u, states, solver.load_factor());
     const auto r = solver.equilibrate();
-    MESSAGE("stages of at most 4 iterations: " << r.iterations << " iterations in all");
+    MESSAGE("one solve: " << one_solve << " iterations; stages of at most " << limit << ": " << r.iterations
+                          << " iterations in all");
     CHECK(r.converged);
-    CHECK(r.iterations > 4);  // more than one stage was needed
+    CHECK(r.iterations > limit);  // more than one stage was needed
     CHECK((solver.displacement() - u_eq).norm() <= 1e-7 * u_eq.norm());
     check_converged_state(solver, plate);
   }

@@ -265,18 +265,56 @@ class ConjugateGradient {
 };
 
 #if defined(MELD_HAVE_CHOLMOD)
-/// Supernodal LL^T from SuiteSparse CHOLMOD (through Eigen's CholmodSupport), when present.
-/// Positive definite only: past a limit point the factorisation fails and is reported as such.
+/// Supernodal LL^T from SuiteSparse CHOLMOD (through Eigen's CholmodSupport), when present. Past a
+/// limit point the tangent is indefinite and LL^T breaks down: with `indefinite_fallback` (default)
+/// that factorisation is redone as CHOLMOD's simplicial LDL^T (no square roots, negative pivots
+/// allowed; its own symbolic analysis, done the first time it is needed) and `indefinite()` says so;
+/// without it, or when LDL^T breaks down too, the failure is reported.
 class Cholmod
     : public detail::DirectSolver<Eigen::CholmodSupernodalLLT<Eigen::SparseMatrix<double>, Eigen::Lower>> {
  public:
   struct Params {
-    int blas_threads = 1;  ///< OpenMP threads while CHOLMOD runs (0: leave the count alone)
+    int blas_threads = 1;             ///< OpenMP threads while CHOLMOD runs (0: leave the count alone)
+    bool indefinite_fallback = true;  ///< LDL^T when LL^T finds the matrix not positive definite
   };
   static constexpr std::string_view name = "cholmod";
   static constexpr bool symmetric_only = true;
   Cholmod() : Cholmod(Params{}) {}
-  explicit Cholmod(Params p) { blas_threads_ = p.blas_threads; }
+  explicit Cholmod(Params p) : fallback_(p.indefinite_fallback) { blas_threads_ = p.blas_threads; }
+  Cholmod(const Cholmod& o) : DirectSolver(o), fallback_(o.fallback_) {}
+  Cholmod& operator=(const Cholmod& o) {
+    DirectSolver::operator=(o);
+    fallback_ = o.fallback_;
+    ldlt_key_ = {};
+    indefinite_ = false;
+    return *this;
+  }
+
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    indefinite_ = false;
+    auto st = DirectSolver::factorize(K);
+    if (st == SolverStatus::ok || !fallback_) return st;
+    detail::BlasThreads t(blas_threads_);
+    st = detail::direct_factorize(ldlt_, ldlt_key_, K);
+    indefinite_ = st == SolverStatus::ok;
+    return st;
+  }
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!indefinite_) return DirectSolver::solve(b, x);
+    if (b.size() != ldlt_.rows()) return SolverStatus::invalid;
+    detail::BlasThreads t(blas_threads_);
+    x = ldlt_.solve(b);
+    return (ldlt_.info() == Eigen::Success && x.allFinite()) ? SolverStatus::ok
+                                                             : SolverStatus::factorization_failed;
+  }
+  /// Whether the last factorisation was the LDL^T of an indefinite matrix.
+  bool indefinite() const { return indefinite_; }
+
+ private:
+  Eigen::CholmodSimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower> ldlt_;
+  detail::PatternKey ldlt_key_;
+  bool fallback_ = true;
+  bool indefinite_ = false;
 };
 #endif
 
@@ -293,6 +331,10 @@ class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix
   struct Params {
     bool symmetric_strategy = true;  ///< false: UMFPACK_STRATEGY_AUTO
     int blas_threads = 1;            ///< OpenMP threads while UMFPACK runs (0: leave the count alone)
+    /// UMFPACK's iterative refinement steps per solve (its own default is 2). Newton corrects an
+    /// inexact solve in its next iteration, and on the footing's refined EFG tangent (5,579
+    /// equations) the solve is accurate to 1e-15 without refinement, which made it 5 times slower.
+    int refinement_steps = 0;
   };
   static constexpr std::string_view name = "umfpack";
   static constexpr bool symmetric_only = false;
@@ -311,6 +353,7 @@ class Umfpack : public detail::DirectSolver<Eigen::UmfPackLU<Eigen::SparseMatrix
     blas_threads_ = p_.blas_threads;
     s_.umfpackControl()(UMFPACK_STRATEGY) =
         p_.symmetric_strategy ? UMFPACK_STRATEGY_SYMMETRIC : UMFPACK_STRATEGY_AUTO;
+    s_.umfpackControl()(UMFPACK_IRSTEP) = p_.refinement_steps;
   }
   Params p_;
 };

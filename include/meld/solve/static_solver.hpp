@@ -42,8 +42,11 @@ struct Dirichlet {
 
 /// Newton-Raphson and cut-back controls.
 struct NewtonParams {
-  double tolerance = 1e-8;          ///< |r| <= tolerance * reference force (reactions)
-  double energy_tolerance = 1e-14;  ///< |du . r| <= energy_tolerance * |du_0 . r_0|
+  double tolerance = 1e-8;  ///< |r| <= tolerance * reference force (reactions)
+  /// |du . r| <= energy_tolerance * |du_0 . r_0| for the last correction du or, once the residual
+  /// has met its tolerance, for the correction the current residual r would need (solved with the
+  /// last factorisation)
+  double energy_tolerance = 1e-14;
   int max_iterations = 25;
   int max_cutbacks = 8;            ///< bisections of one step before giving up
   double divergence_factor = 1e4;  ///< residual growth over the first one that counts as divergence
@@ -368,7 +371,20 @@ class StaticSolver {
         // equilibrium with nothing to do, to the work of the internal forces.
         const double e_ref = std::max(e0, std::abs(f_int_.dot(u_)));
         const double e = r.energies.empty() ? 1.0 : r.energies.back() * e0 / std::max(e_ref, 1e-300);
-        if ((rel <= params_.tolerance || free_norm == 0.0) && e <= params_.energy_tolerance) {
+        const bool force_ok = rel <= params_.tolerance || free_norm == 0.0;
+        bool energy_ok = e <= params_.energy_tolerance;
+        if (force_ok && !energy_ok && !r.energies.empty()) {
+          // The last correction measures the error of the previous iterate, not of this one: with
+          // quadratic convergence it is still large when the residual has already dropped far below
+          // its tolerance. The correction this residual would need, solved with the last
+          // factorisation (one solve, no factorisation), measures the error that is left.
+          lap();
+          const auto pst = solver_.solve(rhs, du);
+          timings_.solve += lap();
+          if (pst == SolverStatus::ok)
+            energy_ok = std::abs(du.dot(rhs)) <= params_.energy_tolerance * std::max(e_ref, 1e-300);
+        }
+        if (force_ok && energy_ok) {
           r.converged = true;
           return r;
         }
