@@ -6,7 +6,8 @@
 //   BM_Solver/S/solve       one solve with the factors (CG: the preconditioned iterations)
 //   BM_Solver/lu_fbar/...   SparseLU on the unsymmetric F-bar tangent of the same mesh and state
 // S = ldlt (SimplicialLDLT), lu (SparseLU), cg (ConjugateGradient + incomplete Cholesky), and
-// cholmod (CHOLMOD supernodal LL^T; cholmod_2 with two BLAS threads instead of one) and umfpack /
+// cholmod (CHOLMOD supernodal LL^T, AMD or METIS ordering, whichever fills less; cholmod_amd with
+// CHOLMOD's default ordering, cholmod_2 with two BLAS threads instead of one) and umfpack /
 // umfpack_fbar (UMFPACK multifrontal LU) when meld was configured with them.
 
 #include "plate_case.hpp"
@@ -42,6 +43,9 @@ const System& plate_system(bool fbar) {
 #if defined(MELD_HAVE_CHOLMOD)
 struct CholmodTwoThreads : meld::Cholmod {
   CholmodTwoThreads() : meld::Cholmod({.blas_threads = 2}) {}
+};
+struct CholmodAmd : meld::Cholmod {
+  CholmodAmd() : meld::Cholmod({.try_metis = false}) {}
 };
 #endif
 
@@ -98,6 +102,7 @@ void register_solver(const std::string& label, bool fbar) {
 #if defined(MELD_HAVE_CHOLMOD)
   register_solver<meld::Cholmod>("cholmod", false);
   register_solver<CholmodTwoThreads>("cholmod_2", false);
+  register_solver<CholmodAmd>("cholmod_amd", false);
 #endif
   register_solver<meld::SparseLU>("lu_fbar", true);
 #if defined(MELD_HAVE_UMFPACK)
