@@ -9,6 +9,7 @@
 #include <meld/hybrid_solver.hpp>
 #include <meld/io/atomic_file.hpp>
 #include <meld/io/discretisation.hpp>
+#include <meld/io/svg_mesh.hpp>
 #include <meld/io/svg_plot.hpp>
 #include <meld/io/vtu.hpp>
 
@@ -74,6 +75,24 @@ RunResult run(const Options& o, const Problem& p) {
   meld::io::PvdIndex pvd(o.output / (p.name + ".pvd"));
   RunResult result;
   auto& rows = result.rows;
+  // The discretisation on the reference body: FE elements and EFG cells by refinement level.
+  auto write_zones = [&](const std::filesystem::path& file, int step) {
+    std::vector<double> zone(static_cast<std::size_t>(solver.mesh().num_cells()));
+    int top = 0;
+    for (std::size_t c = 0; c < zone.size(); ++c) {
+      const bool efg = solver.zones()[c] == meld::Zone::efg;
+      zone[c] = efg ? 1.0 + solver.levels()[c] : 0.0;
+      if (efg) top = std::max(top, 1 + solver.levels()[c]);
+    }
+    std::vector<std::string> names{"FE element"};
+    for (int l = 0; l < top; ++l) names.push_back("EFG cell, level " + std::to_string(l));
+    char title[160];
+    std::snprintf(title, sizeof title, "%s after step %d: %ld nodes, %ld FE, %ld EFG", p.name.c_str(), step,
+                  static_cast<long>(solver.num_nodes()), static_cast<long>(solver.num_fe_cells()),
+                  static_cast<long>(solver.num_efg_cells()));
+    meld::io::write_faces_svg(file, title, solver.mesh().nodes, meld::io::cell_faces(solver.mesh(), zone),
+                              {.categories = names}, p.view);
+  };
   auto write_tables = [&] {
     meld::io::AtomicFile csv(o.output / "reaction.csv");
     csv << "step,displacement,reaction,newton_iterations,nodes,fe_elements,efg_cells,error_percent\n";
@@ -116,6 +135,8 @@ RunResult run(const Options& o, const Problem& p) {
       std::snprintf(name, sizeof name, "discretisation_step_%03d.txt", step);
       meld::io::write_discretisation<3>(o.output / name, solver.discretisation());
       result.stages.emplace_back(step, o.output / name);
+      std::snprintf(name, sizeof name, "zones_step_%03d.svg", step);
+      write_zones(o.output / name, step);
     }
     if (o.vtu) {
       char name[64];
@@ -158,6 +179,21 @@ RunResult run(const Options& o, const Problem& p) {
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   result.timings = solver.timings();
+  write_zones(o.output / "zones.svg", o.steps);
+  {
+    // Effective plastic strain on the deformed body (displacements drawn to scale).
+    const Eigen::MatrixXd cells = solver.cell_fields();
+    std::vector<double> eps_p(static_cast<std::size_t>(cells.cols()));
+    for (std::size_t c = 0; c < eps_p.size(); ++c) eps_p[c] = cells(0, static_cast<Eigen::Index>(c));
+    Eigen::Matrix3Xd x = solver.mesh().nodes;
+    x += solver.nodal_displacements();
+    char title[160];
+    std::snprintf(title, sizeof title, "%s: effective plastic strain after step %d (deformed, true scale)",
+                  p.name.c_str(), o.steps);
+    meld::io::write_faces_svg(o.output / "plastic_strain.svg", title, x,
+                              meld::io::cell_faces(solver.mesh(), eps_p),
+                              {.label = "effective plastic strain", .min = 0.0}, p.view);
+  }
   if (!o.quiet) {
     const auto& t = result.timings;
     std::printf(

@@ -4,6 +4,7 @@
 // The solver instantiations live in driver.cpp, compiled once for both examples.
 
 #include <meld/core/error.hpp>
+#include <meld/io/svg_mesh.hpp>
 #include <meld/material/j2_finite_strain.hpp>
 #include <meld/mesh/mesh.hpp>
 
@@ -228,6 +229,7 @@ struct Problem {
   int load_component = 0;
   double load_amplitude = 0.0;  // prescribed displacement magnitude at the last step
   std::string x_label, y_label;
+  meld::io::SvgView view;  // how zones*.svg and plastic_strain.svg look at the body
 };
 
 /// Parse the command line and run; returns the process exit code. Errors are printed, not thrown.

@@ -39,6 +39,7 @@ inline Problem plate_with_hole_problem(const Options& o) {
   };
   p.x_label = "prescribed displacement u_y on y = 1.8";
   p.y_label = "reaction force on y = 1.8";
+  p.view = {.towards_viewer = {0.3, -0.45, 1.0}, .up = {0.0, 1.0, 0.0}};  // the top face, y upwards
   return p;
 }
 
@@ -73,6 +74,7 @@ inline Problem footing_vertical_cut_problem(const Options& o) {
   };
   p.x_label = "settlement of the footing";
   p.y_label = "vertical force on the footing";
+  p.view = {.towards_viewer = {-1.0, -0.8, 0.9}, .up = {0.0, 0.0, 1.0}};  // the cut faces and the footing
   return p;
 }
 

@@ -31,6 +31,7 @@
 #include <memory>
 #include <numeric>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace meld {
@@ -589,32 +590,17 @@ class HybridSolver {
 
   /// Write the current solution: point data displacement, effective_plastic_strain, von_mises
   /// (integration-point values averaged to the nodes), cell data zone, level and the cell averages.
+  /// Volume averages over each cell of its integration points' effective plastic strain (row 0)
+  /// and von Mises stress (row 1), 2 x cells.
+  Eigen::MatrixXd cell_fields() const { return fields_on_nodes_and_cells().second; }
+
   void write_vtu(const std::filesystem::path& path) const {
-    const auto pf = point_fields();
     const Index nn = num_nodes(), nc = mesh_.num_cells();
     Eigen::MatrixXd disp = Eigen::MatrixXd::Zero(3, nn);
     disp.topRows<Dim>() = nodal_displacements();
-    Eigen::MatrixXd node_ep = Eigen::MatrixXd::Zero(1, nn), node_vm = node_ep, node_w = node_ep;
-    Eigen::MatrixXd cell_ep = Eigen::MatrixXd::Zero(1, nc), cell_vm = cell_ep, cell_w = cell_ep;
-    for (Index q = 0; q < points_.size(); ++q) {
-      const double w = points_.weight[static_cast<std::size_t>(q)];
-      const auto ids = points_.nodes(q);
-      const auto N = points_.values(q);
-      for (std::size_t a = 0; a < ids.size(); ++a) {
-        const double wa = w * std::max(N[static_cast<Eigen::Index>(a)], 0.0);
-        node_ep(0, ids[a]) += wa * pf.eps_p[q];
-        node_vm(0, ids[a]) += wa * pf.von_mises[q];
-        node_w(0, ids[a]) += wa;
-      }
-      const Index c = points_.cell[static_cast<std::size_t>(q)];
-      cell_ep(0, c) += w * pf.eps_p[q];
-      cell_vm(0, c) += w * pf.von_mises[q];
-      cell_w(0, c) += w;
-    }
-    node_ep = node_ep.cwiseQuotient(node_w.cwiseMax(1e-300));
-    node_vm = node_vm.cwiseQuotient(node_w.cwiseMax(1e-300));
-    cell_ep = cell_ep.cwiseQuotient(cell_w.cwiseMax(1e-300));
-    cell_vm = cell_vm.cwiseQuotient(cell_w.cwiseMax(1e-300));
+    const auto [node_f, cell_f] = fields_on_nodes_and_cells();
+    const Eigen::MatrixXd node_ep = node_f.row(0), node_vm = node_f.row(1);
+    const Eigen::MatrixXd cell_ep = cell_f.row(0), cell_vm = cell_f.row(1);
     Eigen::MatrixXd zone(1, nc), level(1, nc);
     for (Index c = 0; c < nc; ++c) {
       zone(0, c) = static_cast<double>(zones_[static_cast<std::size_t>(c)]);
@@ -627,6 +613,32 @@ class HybridSolver {
   }
 
  private:
+  // Effective plastic strain and von Mises stress (rows 0, 1) at the nodes (weighted by the
+  // integration points' non-negative shape-function values) and cell averages.
+  std::pair<Eigen::MatrixXd, Eigen::MatrixXd> fields_on_nodes_and_cells() const {
+    const auto pf = point_fields();
+    const Index nn = num_nodes(), nc = mesh_.num_cells();
+    Eigen::MatrixXd node = Eigen::MatrixXd::Zero(2, nn), cell = Eigen::MatrixXd::Zero(2, nc);
+    Eigen::VectorXd node_w = Eigen::VectorXd::Zero(nn), cell_w = Eigen::VectorXd::Zero(nc);
+    for (Index q = 0; q < points_.size(); ++q) {
+      const double w = points_.weight[static_cast<std::size_t>(q)];
+      const Eigen::Vector2d v(pf.eps_p[q], pf.von_mises[q]);
+      const auto ids = points_.nodes(q);
+      const auto N = points_.values(q);
+      for (std::size_t a = 0; a < ids.size(); ++a) {
+        const double wa = w * std::max(N[static_cast<Eigen::Index>(a)], 0.0);
+        node.col(ids[a]) += wa * v;
+        node_w[ids[a]] += wa;
+      }
+      const Index c = points_.cell[static_cast<std::size_t>(q)];
+      cell.col(c) += w * v;
+      cell_w[c] += w;
+    }
+    for (Index I = 0; I < nn; ++I) node.col(I) /= std::max(node_w[I], 1e-300);
+    for (Index c = 0; c < nc; ++c) cell.col(c) /= std::max(cell_w[c], 1e-300);
+    return {std::move(node), std::move(cell)};
+  }
+
   static double seconds_since(std::chrono::steady_clock::time_point t0) {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }

@@ -10,11 +10,34 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <limits>
 #include <string>
 #include <vector>
 
 namespace meld::io {
 
+namespace detail {
+
+/// Text for SVG/XML element content: <, > and & escaped.
+inline std::string xml_escape(const std::string& s) {
+  std::string o;
+  for (char c : s) {
+    if (c == '<')
+      o += "&lt;";
+    else if (c == '>')
+      o += "&gt;";
+    else if (c == '&')
+      o += "&amp;";
+    else
+      o += c;
+  }
+  return o;
+}
+
+}  // namespace detail
+
+/// Line plot; the legend goes into the corner of the plot area that covers the fewest points of the
+/// curves.
 class SvgPlot {
  public:
   SvgPlot(std::string title, std::string xlabel, std::string ylabel)
@@ -70,6 +93,34 @@ class SvgPlot {
        << ") rotate(-90)\" text-anchor=\"middle\">" << escape(ylabel_) << "</text>\n";
     static const char* colours[] = {"#1f77b4", "#d62728", "#2ca02c", "#ff7f0e",
                                     "#9467bd", "#8c564b", "#e377c2"};
+    // Legend box (about 6.5 pixels per character) in the corner with the fewest samples of the
+    // curves under it: top left, top right, bottom right, bottom left.
+    std::size_t longest = 0;
+    for (const auto& s : series_) longest = std::max(longest, s.name.size());
+    const double lw = 52 + 6.5 * static_cast<double>(longest),
+                 lh = 10 + 18 * static_cast<double>(series_.size());
+    double lx = ml + 6, ly0 = mt + 6, fewest = std::numeric_limits<double>::infinity();
+    for (int corner = 0; corner < 4; ++corner) {
+      const double bx = (corner == 1 || corner == 2) ? W - mr - 6 - lw : ml + 6;
+      const double by = corner >= 2 ? H - mb - 6 - lh : mt + 6;
+      double covered = 0;
+      for (const auto& s : series_)
+        for (std::size_t i = 0; i < s.x.size(); ++i) {
+          // The point and, towards the next one, a sample every 4 pixels of the segment.
+          const double X0 = px(s.x[i]), Y0 = py(s.y[i]);
+          const double X1 = i + 1 < s.x.size() ? px(s.x[i + 1]) : X0;
+          const double Y1 = i + 1 < s.x.size() ? py(s.y[i + 1]) : Y0;
+          const int samples = 1 + static_cast<int>(std::hypot(X1 - X0, Y1 - Y0) / 4.0);
+          for (int k = 0; k < samples; ++k) {
+            const double t = static_cast<double>(k) / samples;
+            const double X = X0 + t * (X1 - X0), Y = Y0 + t * (Y1 - Y0);
+            covered += X >= bx && X <= bx + lw && Y >= by && Y <= by + lh;
+          }
+        }
+      if (covered < fewest) fewest = covered, lx = bx, ly0 = by;
+    }
+    os << "<rect x=\"" << lx << "\" y=\"" << ly0 << "\" width=\"" << lw << "\" height=\"" << lh
+       << "\" fill=\"white\" fill-opacity=\"0.85\" stroke=\"#bbb\"/>\n";
     for (std::size_t k = 0; k < series_.size(); ++k) {
       const auto& s = series_[k];
       const char* col = colours[k % 7];
@@ -79,9 +130,9 @@ class SvgPlot {
       for (std::size_t i = 0; i < s.x.size(); ++i)
         os << "<circle cx=\"" << px(s.x[i]) << "\" cy=\"" << py(s.y[i]) << "\" r=\"2.5\" fill=\"" << col
            << "\"/>\n";
-      const double ly = mt + 18 + 18 * static_cast<double>(k);
-      os << "<line x1=\"" << ml + 12 << "\" y1=\"" << ly << "\" x2=\"" << ml + 36 << "\" y2=\"" << ly
-         << "\" stroke=\"" << col << "\" stroke-width=\"2\"/>\n<text x=\"" << ml + 42 << "\" y=\"" << ly + 4
+      const double ly = ly0 + 14 + 18 * static_cast<double>(k);
+      os << "<line x1=\"" << lx + 8 << "\" y1=\"" << ly << "\" x2=\"" << lx + 32 << "\" y2=\"" << ly
+         << "\" stroke=\"" << col << "\" stroke-width=\"2\"/>\n<text x=\"" << lx + 38 << "\" y=\"" << ly + 4
          << "\">" << escape(s.name) << "</text>\n";
     }
     os << "</svg>\n";
@@ -104,20 +155,7 @@ class SvgPlot {
     std::snprintf(buf, sizeof buf, "%g", v);
     return buf;
   }
-  static std::string escape(const std::string& s) {
-    std::string o;
-    for (char c : s) {
-      if (c == '<')
-        o += "&lt;";
-      else if (c == '>')
-        o += "&gt;";
-      else if (c == '&')
-        o += "&amp;";
-      else
-        o += c;
-    }
-    return o;
-  }
+  static std::string escape(const std::string& s) { return detail::xml_escape(s); }
   std::string title_, xlabel_, ylabel_;
   std::vector<Series> series_;
 };
