@@ -95,7 +95,7 @@ class Assembler {
     for (const auto& colour : colours_) {
       const auto n_colour = static_cast<std::int64_t>(colour.size());
 #if defined(MELD_HAVE_OPENMP)
-#pragma omp parallel for schedule(dynamic, 8) if (n_colour > 64)
+#pragma omp parallel for schedule(dynamic, 1) if (n_colour > 1)
 #endif
       for (std::int64_t ci = 0; ci < n_colour; ++ci) {
         int tid = 0;
