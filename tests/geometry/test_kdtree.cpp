@@ -94,3 +94,23 @@ TEST_CASE("support search rejects non-positive radii and mismatched sizes") {
   auto nan_point = [&] { meld::KdTree<2> t(bad); };
   CHECK_THROWS_WITH_AS(nan_point(), doctest::Contains("point 3"), meld::Error);
 }
+
+TEST_CASE("the nodes reaching a ball are those with |x - X_I| < r + d_I") {
+  const auto P = random_cloud<3>(3000, 21);
+  meld::KdTree<3> tree(P);
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(0.02, 0.15);
+  Eigen::VectorXd d(P.cols());
+  for (int i = 0; i < d.size(); ++i) d[i] = u(rng);
+  const auto Q = random_cloud<3>(40, 25);
+  std::vector<meld::Neighbour> hits;
+  for (int q = 0; q < Q.cols(); ++q) {
+    const meld::Vec<3> x = Q.col(q);
+    const double r = u(rng);
+    tree.reaching(x, r, d.data(), d.maxCoeff(), hits);
+    std::vector<meld::Index> brute;
+    for (int i = 0; i < P.cols(); ++i)
+      if ((P.col(i) - x).norm() < r + d[i]) brute.push_back(i);
+    CHECK(ids(hits) == brute);
+  }
+}

@@ -8,7 +8,10 @@
 #include <meld/geometry/kdtree.hpp>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdint>
+#include <span>
 #include <vector>
 
 namespace meld {
@@ -35,7 +38,23 @@ struct Support {
   }
   PointMatrix<Dim> X_;
   Eigen::VectorXd d_;
-  std::vector<Neighbour> hits;  ///< kd-tree scratch
+  std::vector<Neighbour> hits;      ///< kd-tree scratch
+  std::vector<std::uint64_t> bits;  ///< candidate-mask scratch
+};
+
+/// The nodes that can belong to the support of some point of a ball `B(c, r)`: every node I with
+/// `|c - X_I| < r + d_I`, ids ascending, positions and squared radii gathered. One kd-tree query per
+/// ball; the support of each point of the ball is then a scan of these few nodes
+/// (SupportSearch::mask and gather), with the same result as a query of its own.
+template <int Dim>
+struct SupportCandidates {
+  std::vector<Index> nodes;                      ///< node ids, ascending
+  Eigen::Matrix<double, Eigen::Dynamic, Dim> X;  ///< `size() x Dim`: column d holds the d-th coordinates
+  Eigen::VectorXd r2;                            ///< squared radii `d_I^2`
+  std::vector<Neighbour> hits;                   ///< kd-tree scratch
+  int size() const { return static_cast<int>(nodes.size()); }
+  /// Words of a membership mask over the candidates (one bit per candidate).
+  int words() const { return (size() + 63) / 64; }
 };
 
 /// Nodes with individual support radii over a kd-tree: answers "which supports contain x".
@@ -80,6 +99,78 @@ class SupportSearch {
       s.X_.col(a) = P.col(I);
       s.d_[a] = radii_[I];
     }
+  }
+
+  /// Fill `c` with the nodes whose supports reach the ball `B(centre, r)`, `|centre - X_I| < r + d_I`
+  /// (a superset of query(x) for every x with `|x - centre| <= r`).
+  void candidates(const Vec<Dim>& centre, double r, SupportCandidates<Dim>& c) const {
+    tree_->reaching(centre, r, radii_.data(), std::sqrt(max_r2_), c.hits);
+    std::sort(c.hits.begin(), c.hits.end(),
+              [](const Neighbour& a, const Neighbour& b) { return a.index < b.index; });
+    const auto n = static_cast<Eigen::Index>(c.hits.size());
+    c.nodes.resize(c.hits.size());
+    c.X.resize(n, Dim);
+    c.r2.resize(n);
+    const auto& P = tree_->points();
+    for (Eigen::Index a = 0; a < n; ++a) {
+      const Index I = c.hits[static_cast<std::size_t>(a)].index;
+      c.nodes[static_cast<std::size_t>(a)] = I;
+      c.X.row(a) = P.col(I).transpose();
+      c.r2[a] = radii2_[I];
+    }
+  }
+
+  /// Which candidates' supports contain `x` (a point of the ball `c` was gathered for): bit a of
+  /// `bits` (`c.words()` words) for candidate a. Returns their number. The squared distance is
+  /// summed coordinate by coordinate as the kd-tree sums it, so the set is the one query(x) finds.
+  int mask(const Vec<Dim>& x, const SupportCandidates<Dim>& c, std::uint64_t* bits) const {
+    const int n = c.size();
+    int count = 0;
+    double d2[64];
+    for (int w = 0; w * 64 < n; ++w) {
+      const int a0 = 64 * w, m = std::min(64, n - a0);
+      for (int j = 0; j < m; ++j) d2[j] = 0.0;
+      for (int d = 0; d < Dim; ++d) {
+        const double* Xd = c.X.col(d).data() + a0;
+        const double xd = x[d];
+        for (int j = 0; j < m; ++j) {
+          const double diff = xd - Xd[j];
+          d2[j] += diff * diff;
+        }
+      }
+      const double* r2 = c.r2.data() + a0;
+      std::uint64_t word = 0;
+      for (int j = 0; j < m; ++j) word |= static_cast<std::uint64_t>(d2[j] < r2[j]) << j;
+      bits[w] = word;
+      count += std::popcount(word);
+    }
+    return count;
+  }
+
+  /// The support given by a mask of mask() over the candidate ids `candidates` (`c.nodes` of the
+  /// candidates the mask was made with): the nodes whose bits are set, in order, gathered.
+  void gather(std::span<const Index> candidates, const std::uint64_t* bits, Support<Dim>& s) const {
+    const auto words = (candidates.size() + 63) / 64;
+    int n = 0;
+    for (std::size_t w = 0; w < words; ++w) n += std::popcount(bits[w]);
+    s.resize(n);
+    const auto& P = tree_->points();
+    int k = 0;
+    for (std::size_t w = 0; w < words; ++w)
+      for (std::uint64_t word = bits[w]; word != 0; word &= word - 1) {
+        const Index I = candidates[64 * w + static_cast<std::size_t>(std::countr_zero(word))];
+        s.nodes[static_cast<std::size_t>(k)] = I;
+        s.X_.col(k) = P.col(I);
+        s.d_[k] = radii_[I];
+        ++k;
+      }
+  }
+
+  /// query(x, s) among the candidates `c` of a ball that holds `x`: the same nodes in the same order.
+  void query(const Vec<Dim>& x, const SupportCandidates<Dim>& c, Support<Dim>& s) const {
+    s.bits.resize(static_cast<std::size_t>(c.words()));
+    mask(x, c, s.bits.data());
+    gather(c.nodes, s.bits.data(), s);
   }
 
  private:

@@ -5,6 +5,7 @@
 /// not care where a point came from.
 
 #include <meld/core/error.hpp>
+#include <meld/core/memory.hpp>
 #include <meld/core/types.hpp>
 #include <meld/fe/element.hpp>
 #include <meld/fe/gauss.hpp>
@@ -70,6 +71,34 @@ struct PointTable {
     X.push_back(x);
     cell.push_back(owner);
     fbar_point.push_back(fbar);
+  }
+  /// Resize to `points` points and `entries` (point, node) entries: existing points and entries are
+  /// kept (or cut off), new ones are left for the caller to fill, offsets included; new points get
+  /// no F-bar link. For writers that know the sizes in advance (add_efg_points).
+  /// Storage that grows is advised to use huge pages before it is first written (core/memory.hpp).
+  void resize(Index points, Index entries) {
+    const auto np = static_cast<std::size_t>(points);
+    offset.resize(np + 1);
+    weight.resize(np);
+    X.resize(np);
+    cell.resize(np);
+    fbar_point.resize(np, -1);
+    const auto ne = static_cast<std::size_t>(entries), old = node.size();
+    if (ne > old) {
+      node.reserve(ne);
+      detail::advise_huge_pages(node.data() + old, (ne - old) * sizeof(Index));
+    }
+    node.resize(ne);
+    const Index n_before = N.size(), g_before = dN.cols();
+    N.conservativeResize(entries);
+    dN.conservativeResize(Dim, entries);
+    if (entries > n_before)
+      detail::advise_huge_pages(N.data() + n_before,
+                                static_cast<std::size_t>(entries - n_before) * sizeof(double));
+    if (entries > g_before)
+      detail::advise_huge_pages(dN.data() + Dim * g_before,
+                                static_cast<std::size_t>(Dim * (entries - g_before)) * sizeof(double));
+    if (has_test_gradients()) dNt.conservativeResize(Dim, entries);
   }
   /// Drop spare capacity once the table is complete.
   void shrink() {

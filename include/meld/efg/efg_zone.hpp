@@ -20,6 +20,7 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <cstdint>
 #include <limits>
 #include <span>
 #include <vector>
@@ -121,6 +122,25 @@ class EfgZone {
     for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
   }
 
+  /// The nodes (local ids) whose supports reach the ball `B(centre, r)`, for query(x, c, s).
+  void candidates(const Vec<Dim>& centre, double r, SupportCandidates<Dim>& c) const {
+    search_.candidates(centre, r, c);
+  }
+  /// SupportSearch::mask: which candidates' supports contain `x`; returns their number.
+  int mask(const Vec<Dim>& x, const SupportCandidates<Dim>& c, std::uint64_t* bits) const {
+    return search_.mask(x, c, bits);
+  }
+  /// SupportSearch::gather (candidate ids local, as candidates() gives them), with global node ids.
+  void gather(std::span<const Index> candidates, const std::uint64_t* bits, Support<Dim>& s) const {
+    search_.gather(candidates, bits, s);
+    for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
+  }
+  /// query(x, s) among the candidates `c` of a ball that holds `x`: the same support.
+  void query(const Vec<Dim>& x, const SupportCandidates<Dim>& c, Support<Dim>& s) const {
+    search_.query(x, c, s);
+    for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
+  }
+
  private:
   std::vector<Index> cells_, nodes_, local_;
   double dmax_ = 1.5;
@@ -133,15 +153,32 @@ class EfgZone {
 /// Evaluate `family` at the `order`^Dim Gauss points of every background cell of `zone` and
 /// append the points (reference weights, global node ids, N, grad N) to `table`, cell by cell in
 /// the zone's order. Raises meld::Error naming the cell and the point's position when an
-/// evaluation does not converge (never uses an invalid point).
+/// evaluation does not converge (never uses an invalid point); `table` is then as it was.
+///
+/// Two passes over the cells, both in parallel: the first places the Gauss points, finds with one
+/// kd-tree query per cell the nodes that can reach it and counts each point's support; the second,
+/// once the table has its final size, writes node ids, N and grad N straight into it.
 template <int Dim, ShapeFunctionFamily Family>
 void add_efg_points(const Mesh<Dim>& mesh, EfgZone<Dim>& zone, const Family& family, int order,
                     PointTable<Dim>& table, int widen_rounds = 8) {
+  using CornerValues = Eigen::Matrix<double, corners_per_cell<Dim>, 1>;
+  using CornerGrads = Eigen::Matrix<double, Dim, corners_per_cell<Dim>>;
+  if (table.has_test_gradients()) raise("add_efg_points: the table already has corrected test gradients");
   const auto& cells = zone.cells();
   const TensorGauss<Dim> rule(order);
   const auto nq = static_cast<std::size_t>(rule.size());
-  // Per cell: Gauss points in the reference configuration, then shape functions, in parallel.
-  std::vector<PointTable<Dim>> parts(cells.size());
+  std::vector<CornerValues> Nr(nq);
+  std::vector<CornerGrads> dNr(nq);
+  for (std::size_t q = 0; q < nq; ++q) reference_shape<Dim>(rule.points[q], Nr[q], dNr[q]);
+  const Index p0 = table.size(), e0 = table.offset.back();
+  const auto n_cells = static_cast<std::int64_t>(cells.size());
+  const Index n_points = static_cast<Index>(cells.size() * nq);
+  // Per cell: the nodes that can reach its points, and one membership mask per point.
+  struct Reach {
+    std::vector<Index> candidates;
+    std::vector<std::uint64_t> bits;
+  };
+  std::vector<Reach> reach(cells.size());
   struct Failure {
     Index cell = -1, point = -1;
     Vec<Dim> x = Vec<Dim>::Zero();
@@ -150,40 +187,93 @@ void add_efg_points(const Mesh<Dim>& mesh, EfgZone<Dim>& zone, const Family& fam
     double detJ = 1.0;
   };
   std::vector<Failure> failures(cells.size());
-  const auto n_cells = static_cast<std::int64_t>(cells.size());
+  const auto restore_and_raise = [&](const Failure& f) {
+    table.resize(p0, e0);
+    if (!(f.detJ > 0.0))
+      raise("EFG cell ", mesh.cell_id(f.cell), " is inverted or degenerate: det J = ", f.detJ,
+            " at Gauss point ", f.point);
+    raise("EFG cell ", mesh.cell_id(f.cell), ": integration point ", f.point, " at (", f.x.transpose(),
+          ") has shape-function status ", to_string(f.status), " with ", f.n,
+          " support nodes (d_max = ", zone.dmax(), ")");
+  };
   for (int round = 0;; ++round) {
     std::fill(failures.begin(), failures.end(), Failure{});
-    for (auto& part : parts) part = PointTable<Dim>{};
+    table.resize(p0 + n_points, e0);
+    // Pass 1: positions, weights, the candidates of each cell and the size of each support.
 #if defined(MELD_HAVE_OPENMP)
 #pragma omp parallel
 #endif
     {
-      Support<Dim> s;
-      ShapeValues<Dim> v;
-      Eigen::Matrix<double, corners_per_cell<Dim>, 1> Nc;
-      Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dNc;
+      SupportCandidates<Dim> cand;
 #if defined(MELD_HAVE_OPENMP)
 #pragma omp for schedule(dynamic, 4)
 #endif
       for (std::int64_t k = 0; k < n_cells; ++k) {
         const Index c = cells[static_cast<std::size_t>(k)];
         const auto Xe = mesh.cell_coordinates(c);
-        auto& part = parts[static_cast<std::size_t>(k)];
+        const auto p = static_cast<std::size_t>(p0) + static_cast<std::size_t>(k) * nq;
+        Vec<Dim> centre = Vec<Dim>::Zero();
         for (std::size_t q = 0; q < nq; ++q) {
-          const double detJ = cell_shape_gradients<Dim>(Xe, rule.points[q], Nc, dNc);
-          const Vec<Dim> x = Xe * Nc;
+          const Mat<Dim> J = Xe * dNr[q].transpose();
+          const double detJ = J.determinant();
+          const Vec<Dim> x = Xe * Nr[q];
           if (!(detJ > 0.0)) {
             failures[static_cast<std::size_t>(k)] = {c,   static_cast<Index>(q), x, ShapeStatus::singular, 0,
                                                      detJ};
             break;
           }
-          zone.query(x, s);
+          table.weight[p + q] = rule.weights[q] * detJ;
+          table.X[p + q] = x;
+          table.cell[p + q] = c;
+          table.fbar_point[p + q] = -1;
+          centre += x;
+        }
+        if (failures[static_cast<std::size_t>(k)].cell >= 0) continue;
+        centre /= static_cast<double>(nq);
+        double r = 0.0;
+        for (std::size_t q = 0; q < nq; ++q) r = std::max(r, (table.X[p + q] - centre).norm());
+        zone.candidates(centre, r, cand);
+        auto& [ids, bits] = reach[static_cast<std::size_t>(k)];
+        ids = cand.nodes;
+        const auto nw = static_cast<std::size_t>(cand.words());
+        bits.resize(nq * nw);
+        for (std::size_t q = 0; q < nq; ++q)
+          table.offset[p + q + 1] = zone.mask(table.X[p + q], cand, bits.data() + q * nw);
+      }
+    }
+    for (const auto& f : failures)
+      if (f.cell >= 0) restore_and_raise(f);
+    for (auto i = static_cast<std::size_t>(p0); i < static_cast<std::size_t>(p0 + n_points); ++i)
+      table.offset[i + 1] += table.offset[i];
+    table.resize(p0 + n_points, table.offset.back());
+    // Pass 2: shape functions, written in place.
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel
+#endif
+    {
+      Support<Dim> s;
+      ShapeValues<Dim> v;
+#if defined(MELD_HAVE_OPENMP)
+#pragma omp for schedule(dynamic, 4)
+#endif
+      for (std::int64_t k = 0; k < n_cells; ++k) {
+        const Index c = cells[static_cast<std::size_t>(k)];
+        const auto& [ids, bits] = reach[static_cast<std::size_t>(k)];
+        const auto nw = (ids.size() + 63) / 64;
+        const auto p = static_cast<std::size_t>(p0) + static_cast<std::size_t>(k) * nq;
+        for (std::size_t q = 0; q < nq; ++q) {
+          const Vec<Dim>& x = table.X[p + q];
+          zone.gather(ids, bits.data() + q * nw, s);
           const auto st = family.evaluate(x, s.X(), s.d(), v);
           if (st != ShapeStatus::converged) {
-            failures[static_cast<std::size_t>(k)] = {c, static_cast<Index>(q), x, st, s.n, detJ};
+            failures[static_cast<std::size_t>(k)] = {c, static_cast<Index>(q), x, st, s.n, 1.0};
             break;
           }
-          part.add(rule.weights[q] * detJ, x, c, s.nodes, v.N(), v.dN());
+          const Index off = table.offset[p + q];
+          MELD_ASSERT(table.offset[p + q + 1] - off == s.n, "add_efg_points: support changed between passes");
+          std::copy(s.nodes.begin(), s.nodes.end(), table.node.begin() + off);
+          table.N.segment(off, s.n) = v.N();
+          table.dN.middleCols(off, s.n) = v.dN();
         }
       }
     }
@@ -191,26 +281,15 @@ void add_efg_points(const Mesh<Dim>& mesh, EfgZone<Dim>& zone, const Family& fam
     bool retry = false;
     if (round < widen_rounds)
       for (const auto& f : failures)
-        if (f.cell >= 0 && f.detJ > 0.0 &&
-            (f.status == ShapeStatus::outside_hull || f.status == ShapeStatus::too_few_nodes ||
-             f.status == ShapeStatus::singular)) {
+        if (f.cell >= 0 && (f.status == ShapeStatus::outside_hull || f.status == ShapeStatus::too_few_nodes ||
+                            f.status == ShapeStatus::singular)) {
           zone.widen_to_reach(mesh, f.cell, f.x);
           retry = true;
         }
     if (!retry) break;
   }
   for (const auto& f : failures)
-    if (f.cell >= 0 && !(f.detJ > 0.0))
-      raise("EFG cell ", mesh.cell_id(f.cell), " is inverted or degenerate: det J = ", f.detJ,
-            " at Gauss point ", f.point);
-    else if (f.cell >= 0)
-      raise("EFG cell ", mesh.cell_id(f.cell), ": integration point ", f.point, " at (", f.x.transpose(),
-            ") has shape-function status ", to_string(f.status), " with ", f.n,
-            " support nodes (d_max = ", zone.dmax(), ")");
-  for (const auto& part : parts)
-    for (Index q = 0; q < part.size(); ++q)
-      table.add(part.weight[static_cast<std::size_t>(q)], part.X[static_cast<std::size_t>(q)],
-                part.cell[static_cast<std::size_t>(q)], part.nodes(q), part.values(q), part.grads(q));
+    if (f.cell >= 0) restore_and_raise(f);
 }
 
 namespace detail {

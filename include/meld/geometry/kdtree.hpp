@@ -83,6 +83,30 @@ class VariableRadiusSet {
   std::vector<Neighbour>& out_;
 };
 
+/// Result set: the points whose own radius, grown by `r`, contains the query point:
+/// |x - X_I| < r + radii[I] (with a relative margin, so that rounding never drops a point).
+class InflatedRadiusSet {
+ public:
+  using DistanceType = double;
+  using IndexType = std::uint32_t;
+  InflatedRadiusSet(const double* radii, double r, double max_radius, std::vector<Neighbour>& out)
+      : radii_(radii), r_(r), worst_((r + max_radius) * (r + max_radius) * margin), out_(out) {}
+  bool addPoint(double d2, IndexType i) {
+    const double reach = r_ + radii_[i];
+    if (d2 < reach * reach * margin) out_.push_back({static_cast<Index>(i), d2});
+    return true;
+  }
+  double worstDist() const { return worst_; }
+  bool full() const { return true; }
+  std::size_t size() const { return out_.size(); }
+
+ private:
+  static constexpr double margin = 1.0 + 1e-10;
+  const double* radii_;
+  double r_, worst_;
+  std::vector<Neighbour>& out_;
+};
+
 }  // namespace detail
 
 /// A kd-tree over a fixed set of points in `Dim` dimensions. It owns a copy of the points, is
@@ -150,6 +174,17 @@ class KdTree {
     out.clear();
     if (!impl_ || impl_->pts.cols() == 0) return;
     detail::VariableRadiusSet set(radii2, max_radius2, out);
+    impl_->tree.findNeighbors(set, x.data(), detail::NanoflannSearchParams());
+  }
+
+  /// The points whose radius grown by `r` contains `x`, `|x - X_I| < r + radii[I]` (plus a relative
+  /// margin of 1e-10 on the squares): every point whose own ball can contain some point of the
+  /// ball `B(x, r)`. `radii` holds n radii and `max_radius` their maximum. Unordered; `out` cleared.
+  void reaching(const Vec<Dim>& x, double r, const double* radii, double max_radius,
+                std::vector<Neighbour>& out) const {
+    out.clear();
+    if (!impl_ || impl_->pts.cols() == 0) return;
+    detail::InflatedRadiusSet set(radii, r, max_radius, out);
     impl_->tree.findNeighbors(set, x.data(), detail::NanoflannSearchParams());
   }
 
