@@ -2,8 +2,6 @@
 // cells with 3x3x3 Gauss points (27 n^3 integration points; n = 4, 7, 15 give about 1e3, 1e4, 1e5):
 //   BM_EfgZone/n/dmax100      EfgZone construction alone: kd-tree, Voronoi spacing, support radii
 //   BM_EfgTables/n/dmax100    EfgZone + add_efg_points: Voronoi + support search + N and grad N
-//   BM_EfgTablesPresized/n/dmax100  the same into a table whose N and grad N storage already has
-//                             its final size (what the capacity doublings of the table cost)
 //   BM_EfgVci/n/dmax100       apply_vci on those tables (variationally consistent integration)
 //   BM_EfgAssembly/n/dmax100  one residual + tangent assembly over the EFG points (J2, elastic state)
 // items = integration points; counter `support` = mean nodes per point. dmax100 = 100 d_max:
@@ -75,32 +73,6 @@ void BM_EfgTables(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * points);
   state.counters["points"] = static_cast<double>(points);
   state.counters["support"] = support;
-}
-
-void BM_EfgTablesPresized(benchmark::State& state) {
-  const auto mesh = unit_box(static_cast<int>(state.range(0)));
-  const double dmax = static_cast<double>(state.range(1)) / 100.0;
-  const auto cells = all_cells(mesh);
-  const Family family{};
-  Eigen::Index entries = 0;
-  {
-    meld::EfgZone<3> zone(mesh, cells, dmax);
-    meld::PointTable<3> table;
-    meld::add_efg_points<3>(mesh, zone, family, gauss_order, table);
-    entries = table.offset.back();
-  }
-  meld::Index points = 0;
-  for (auto _ : state) {
-    meld::EfgZone<3> zone(mesh, cells, dmax);
-    meld::PointTable<3> table;
-    // PointTable::add grows N and dN only when they are too small.
-    table.N.resize(entries);
-    table.dN.resize(3, entries);
-    meld::add_efg_points<3>(mesh, zone, family, gauss_order, table);
-    benchmark::DoNotOptimize(table.N.data());
-    points = table.size();
-  }
-  state.SetItemsProcessed(state.iterations() * points);
 }
 
 void BM_EfgVci(benchmark::State& state) {
@@ -198,9 +170,6 @@ void BM_PlateAssembly(benchmark::State& state) {
     for (int d : {150, 235}) {
       benchmark::RegisterBenchmark("BM_EfgZone", BM_EfgZone)->Args({n, d})->Unit(benchmark::kMillisecond);
       benchmark::RegisterBenchmark("BM_EfgTables", BM_EfgTables)->Args({n, d})->Unit(benchmark::kMillisecond);
-      benchmark::RegisterBenchmark("BM_EfgTablesPresized", BM_EfgTablesPresized)
-          ->Args({n, d})
-          ->Unit(benchmark::kMillisecond);
       benchmark::RegisterBenchmark("BM_EfgVci", BM_EfgVci)->Args({n, d})->Unit(benchmark::kMillisecond);
       benchmark::RegisterBenchmark("BM_EfgAssembly", BM_EfgAssembly)
           ->Args({n, d})
