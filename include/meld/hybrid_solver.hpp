@@ -588,17 +588,17 @@ class HybridSolver {
     return pf;
   }
 
-  /// Write the current solution: point data displacement, effective_plastic_strain, von_mises
-  /// (integration-point values averaged to the nodes), cell data zone, level and the cell averages.
   /// Volume averages over each cell of its integration points' effective plastic strain (row 0)
   /// and von Mises stress (row 1), 2 x cells.
-  Eigen::MatrixXd cell_fields() const { return fields_on_nodes_and_cells().second; }
+  Eigen::MatrixXd cell_fields() const { return fields_on_nodes_and_cells(false).second; }
 
+  /// Write the current solution: point data displacement, effective_plastic_strain, von_mises
+  /// (integration-point values averaged to the nodes), cell data zone, level and the cell averages.
   void write_vtu(const std::filesystem::path& path) const {
     const Index nn = num_nodes(), nc = mesh_.num_cells();
     Eigen::MatrixXd disp = Eigen::MatrixXd::Zero(3, nn);
     disp.topRows<Dim>() = nodal_displacements();
-    const auto [node_f, cell_f] = fields_on_nodes_and_cells();
+    const auto [node_f, cell_f] = fields_on_nodes_and_cells(true);
     const Eigen::MatrixXd node_ep = node_f.row(0), node_vm = node_f.row(1);
     const Eigen::MatrixXd cell_ep = cell_f.row(0), cell_vm = cell_f.row(1);
     Eigen::MatrixXd zone(1, nc), level(1, nc);
@@ -614,10 +614,11 @@ class HybridSolver {
 
  private:
   // Effective plastic strain and von Mises stress (rows 0, 1) at the nodes (weighted by the
-  // integration points' non-negative shape-function values) and cell averages.
-  std::pair<Eigen::MatrixXd, Eigen::MatrixXd> fields_on_nodes_and_cells() const {
+  // integration points' non-negative shape-function values; left empty unless `at_nodes`) and
+  // cell averages.
+  std::pair<Eigen::MatrixXd, Eigen::MatrixXd> fields_on_nodes_and_cells(bool at_nodes) const {
     const auto pf = point_fields();
-    const Index nn = num_nodes(), nc = mesh_.num_cells();
+    const Index nn = at_nodes ? num_nodes() : 0, nc = mesh_.num_cells();
     Eigen::MatrixXd node = Eigen::MatrixXd::Zero(2, nn), cell = Eigen::MatrixXd::Zero(2, nc);
     Eigen::VectorXd node_w = Eigen::VectorXd::Zero(nn), cell_w = Eigen::VectorXd::Zero(nc);
     for (Index q = 0; q < points_.size(); ++q) {
@@ -625,7 +626,7 @@ class HybridSolver {
       const Eigen::Vector2d v(pf.eps_p[q], pf.von_mises[q]);
       const auto ids = points_.nodes(q);
       const auto N = points_.values(q);
-      for (std::size_t a = 0; a < ids.size(); ++a) {
+      for (std::size_t a = 0; at_nodes && a < ids.size(); ++a) {
         const double wa = w * std::max(N[static_cast<Eigen::Index>(a)], 0.0);
         node.col(ids[a]) += wa * v;
         node_w[ids[a]] += wa;

@@ -13,6 +13,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 #include <string>
@@ -57,6 +58,7 @@ int check_quadratic(const std::vector<double>& r, double C, double floor = 1e-13
 
 struct Homogeneous {
   double tau = 0.0, eps_p = 0.0, u = 0.0, reaction = 0.0;  // largest relative deviations over the steps
+  double cells = 0.0;  // of the cell averages (HybridSolver::cell_fields) at the last step
   double eps_p_final = 0.0;
   int plastic_steps = 0;
   double last_residual = 1.0;  // of the last step
@@ -101,6 +103,15 @@ Homogeneous homogeneous_path(int n, const std::function<bool(const meld::Vec<3>&
       h.eps_p =
           std::max(h.eps_p, std::abs(pf.eps_p[q] - meld::J2FiniteStrain::effective_plastic_strain(state)) /
                                 meld::J2FiniteStrain::effective_plastic_strain(state));
+    }
+    if (step == steps) {
+      const Eigen::MatrixXd cf = s.cell_fields();
+      REQUIRE(cf.rows() == 2);
+      REQUIRE(cf.cols() == mesh.num_cells());
+      const double ep = meld::J2FiniteStrain::effective_plastic_strain(state);
+      const double vm = meld::von_mises(meld::cauchy_stress(F, resp.tau));
+      for (meld::Index c = 0; c < cf.cols(); ++c)
+        h.cells = std::max({h.cells, std::abs(cf(0, c) - ep) / ep, std::abs(cf(1, c) - vm) / vm});
     }
     const auto& u = s.displacement();
     for (meld::Index I = 0; I < mesh.num_nodes(); ++I) {
@@ -148,6 +159,7 @@ TEST_CASE(
     CHECK(h->eps_p < 1e-10);
     CHECK(h->u < 1e-10);
     CHECK(h->reaction < 1e-10);
+    CHECK(h->cells < 1e-10);
     CHECK(h->last_residual < 1e-12);
   }
 }
