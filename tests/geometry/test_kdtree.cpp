@@ -19,6 +19,14 @@ meld::PointMatrix<Dim> random_cloud(int n, unsigned seed) {
   return P;
 }
 
+// n support radii drawn uniformly from [lo, hi) with `rng` (which goes on for the caller).
+Eigen::VectorXd random_radii(Eigen::Index n, double lo, double hi, std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(lo, hi);
+  Eigen::VectorXd d(n);
+  for (Eigen::Index i = 0; i < n; ++i) d[i] = u(rng);
+  return d;
+}
+
 std::vector<meld::Index> ids(std::vector<meld::Neighbour> v) {
   std::vector<meld::Index> out;
   for (auto& h : v) out.push_back(h.index);
@@ -60,9 +68,7 @@ TEST_CASE("support query with variable radii returns exactly the nodes whose sup
   const auto P = random_cloud<3>(3000, 3);
   meld::KdTree<3> tree(P);
   std::mt19937 rng(5);
-  std::uniform_real_distribution<double> u(0.05, 0.2);
-  Eigen::VectorXd d(P.cols());
-  for (int i = 0; i < d.size(); ++i) d[i] = u(rng);
+  const Eigen::VectorXd d = random_radii(P.cols(), 0.05, 0.2, rng);
   meld::SupportSearch<3> search(tree, d);
   meld::Support<3> s;
   const auto Q = random_cloud<3>(100, 9);
@@ -100,8 +106,7 @@ TEST_CASE("the nodes reaching a ball are those with |x - X_I| < r + d_I") {
   meld::KdTree<3> tree(P);
   std::mt19937 rng(23);
   std::uniform_real_distribution<double> u(0.02, 0.15);
-  Eigen::VectorXd d(P.cols());
-  for (int i = 0; i < d.size(); ++i) d[i] = u(rng);
+  const Eigen::VectorXd d = random_radii(P.cols(), 0.02, 0.15, rng);
   const auto Q = random_cloud<3>(40, 25);
   std::vector<meld::Neighbour> hits;
   for (int q = 0; q < Q.cols(); ++q) {
