@@ -660,8 +660,7 @@ class HybridSolver {
       efg_->tree().radius_query(x, grow * efg_->supports().max_radius(), near);
       for (const auto& h : near)
         if (std::sqrt(h.dist2) < grow * efg_->supports().radii()[h.index]) in.push_back(h);
-      std::sort(in.begin(), in.end(),
-                [](const Neighbour& a, const Neighbour& b) { return a.index < b.index; });
+      std::sort(in.begin(), in.end(), Neighbour::by_index);
       s.resize(static_cast<int>(in.size()));
       for (int a = 0; a < s.n; ++a) {
         const Index l = in[static_cast<std::size_t>(a)].index;

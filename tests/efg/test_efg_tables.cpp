@@ -8,6 +8,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cstdint>
 #include <numeric>
 #include <random>
 
@@ -107,11 +108,13 @@ TEST_CASE("support candidates of a ball give every point in it the support of it
     const double r = 0.6 * (u(rng) + 1.0);
     zone.candidates(centre, r, cand);
     REQUIRE(std::is_sorted(cand.nodes.begin(), cand.nodes.end()));
+    std::vector<std::uint64_t> bits(static_cast<std::size_t>(cand.words()));
     for (int p = 0; p < 30; ++p) {
       meld::Vec<3> x(u(rng), u(rng), u(rng));
       x = centre + r * x / std::max(1.0, x.norm());
       zone.query(x, direct);
-      zone.query(x, cand, batched);
+      zone.mask(x, cand, bits.data());
+      zone.gather(cand.nodes, bits.data(), batched);
       REQUIRE(batched.nodes == direct.nodes);
       CHECK(batched.X() == direct.X());
       CHECK(batched.d() == direct.d());

@@ -38,8 +38,7 @@ struct Support {
   }
   PointMatrix<Dim> X_;
   Eigen::VectorXd d_;
-  std::vector<Neighbour> hits;      ///< kd-tree scratch
-  std::vector<std::uint64_t> bits;  ///< candidate-mask scratch
+  std::vector<Neighbour> hits;  ///< kd-tree scratch
 };
 
 /// The nodes that can belong to the support of some point of a ball `B(c, r)`: every node I with
@@ -88,8 +87,7 @@ class SupportSearch {
   /// Fill `s` with every node I such that `|x - X_I| < d_I`, ids ascending, gathered.
   void query(const Vec<Dim>& x, Support<Dim>& s) const {
     tree_->containing(x, radii2_.data(), max_r2_, s.hits);
-    std::sort(s.hits.begin(), s.hits.end(),
-              [](const Neighbour& a, const Neighbour& b) { return a.index < b.index; });
+    std::sort(s.hits.begin(), s.hits.end(), Neighbour::by_index);
     const int n = static_cast<int>(s.hits.size());
     s.resize(n);
     const auto& P = tree_->points();
@@ -105,8 +103,7 @@ class SupportSearch {
   /// (a superset of query(x) for every x with `|x - centre| <= r`).
   void candidates(const Vec<Dim>& centre, double r, SupportCandidates<Dim>& c) const {
     tree_->reaching(centre, r, radii_.data(), std::sqrt(max_r2_), c.hits);
-    std::sort(c.hits.begin(), c.hits.end(),
-              [](const Neighbour& a, const Neighbour& b) { return a.index < b.index; });
+    std::sort(c.hits.begin(), c.hits.end(), Neighbour::by_index);
     const auto n = static_cast<Eigen::Index>(c.hits.size());
     c.nodes.resize(c.hits.size());
     c.X.resize(n, Dim);
@@ -164,13 +161,6 @@ class SupportSearch {
         s.d_[k] = radii_[I];
         ++k;
       }
-  }
-
-  /// query(x, s) among the candidates `c` of a ball that holds `x`: the same nodes in the same order.
-  void query(const Vec<Dim>& x, const SupportCandidates<Dim>& c, Support<Dim>& s) const {
-    s.bits.resize(static_cast<std::size_t>(c.words()));
-    mask(x, c, s.bits.data());
-    gather(c.nodes, s.bits.data(), s);
   }
 
  private:

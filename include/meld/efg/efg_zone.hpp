@@ -122,7 +122,7 @@ class EfgZone {
     for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
   }
 
-  /// The nodes (local ids) whose supports reach the ball `B(centre, r)`, for query(x, c, s).
+  /// The nodes (local ids) whose supports reach the ball `B(centre, r)`, for mask() and gather().
   void candidates(const Vec<Dim>& centre, double r, SupportCandidates<Dim>& c) const {
     search_.candidates(centre, r, c);
   }
@@ -133,11 +133,6 @@ class EfgZone {
   /// SupportSearch::gather (candidate ids local, as candidates() gives them), with global node ids.
   void gather(std::span<const Index> candidates, const std::uint64_t* bits, Support<Dim>& s) const {
     search_.gather(candidates, bits, s);
-    for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
-  }
-  /// query(x, s) among the candidates `c` of a ball that holds `x`: the same support.
-  void query(const Vec<Dim>& x, const SupportCandidates<Dim>& c, Support<Dim>& s) const {
-    search_.query(x, c, s);
     for (auto& I : s.nodes) I = nodes_[static_cast<std::size_t>(I)];
   }
 

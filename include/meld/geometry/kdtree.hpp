@@ -19,6 +19,8 @@ namespace meld {
 struct Neighbour {
   Index index;
   double dist2;
+  /// Order by point index (supports list their nodes ascending).
+  static bool by_index(const Neighbour& a, const Neighbour& b) { return a.index < b.index; }
 };
 
 namespace detail {
