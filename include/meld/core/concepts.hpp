@@ -1,12 +1,14 @@
 #pragma once
 /// @file
 /// The policy contracts of meld, each written once as a C++20 concept. docs/concepts.md says in
-/// prose what every member must do. Later parts of the library add ConstitutiveModel and
-/// LinearSolver here.
+/// prose what every member must do.
 
 #include <meld/core/material_response.hpp>
 #include <meld/core/shape_values.hpp>
+#include <meld/core/solver_status.hpp>
 #include <meld/core/types.hpp>
+
+#include <Eigen/SparseCore>
 
 #include <array>
 #include <concepts>
@@ -66,6 +68,20 @@ concept ConstitutiveModel = std::copyable<M> &&
   { M::effective_plastic_strain(old_state) } -> std::same_as<double>;
   { M::pack(old_state) } -> std::same_as<std::array<double, M::history_size>>;
   { M::unpack(M::pack(old_state)) } -> std::same_as<typename M::State>;
+};
+
+/// A sparse linear solver for the reduced tangent system `K x = b` (column-major, full storage).
+/// `symmetric_only` solvers assume `K = K^T` (no F-bar). docs/concepts.md#linearsolver.
+template <class S>
+concept LinearSolver = requires(S s, const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b,
+                                Eigen::VectorXd& x) {
+  typename S::Params;
+  requires std::constructible_from<S, typename S::Params>;
+  { S::name } -> std::convertible_to<std::string_view>;
+  { S::symmetric_only } -> std::convertible_to<bool>;
+  { s.analyze(K) } -> std::same_as<SolverStatus>;
+  { s.factorize(K) } -> std::same_as<SolverStatus>;
+  { s.solve(b, x) } -> std::same_as<SolverStatus>;
 };
 
 }  // namespace meld

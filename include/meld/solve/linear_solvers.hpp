@@ -4,6 +4,7 @@
 /// symbolic analysis while the sparsity pattern is unchanged and reports a failed factorisation
 /// or solve as a status, never by throwing.
 
+#include <meld/core/concepts.hpp>
 #include <meld/core/types.hpp>
 
 #include <Eigen/IterativeLinearSolvers>
@@ -25,42 +26,6 @@
 #endif
 
 namespace meld {
-
-/// Outcome of a linear-solver call.
-enum class SolverStatus {
-  ok,
-  factorization_failed,  ///< singular or (for a Cholesky-type solver) indefinite matrix
-  not_converged,         ///< an iterative solver hit its iteration limit
-  invalid,               ///< wrong sizes or a call before factorize()
-};
-
-constexpr std::string_view to_string(SolverStatus s) noexcept {
-  switch (s) {
-    case SolverStatus::ok:
-      return "ok";
-    case SolverStatus::factorization_failed:
-      return "factorization_failed";
-    case SolverStatus::not_converged:
-      return "not_converged";
-    case SolverStatus::invalid:
-      return "invalid";
-  }
-  return "unknown";
-}
-
-/// A sparse linear solver for the reduced tangent system `K x = b` (column-major, full storage).
-/// `symmetric_only` solvers assume `K = K^T` (no F-bar). docs/concepts.md#linearsolver.
-template <class S>
-concept LinearSolver = requires(S s, const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b,
-                                Eigen::VectorXd& x) {
-  typename S::Params;
-  requires std::constructible_from<S, typename S::Params>;
-  { S::name } -> std::convertible_to<std::string_view>;
-  { S::symmetric_only } -> std::convertible_to<bool>;
-  { s.analyze(K) } -> std::same_as<SolverStatus>;
-  { s.factorize(K) } -> std::same_as<SolverStatus>;
-  { s.solve(b, x) } -> std::same_as<SolverStatus>;
-};
 
 namespace detail {
 
