@@ -1,6 +1,19 @@
 cmake_minimum_required(VERSION 3.23)
-project(meld VERSION 0.1.0 LANGUAGES CXX
+# The version is written once, in include/meld/core/config.hpp; the package version is read from there.
+file(STRINGS "${CMAKE_CURRENT_SOURCE_DIR}/include/meld/core/config.hpp" meld_version_lines
+     REGEX "^#define MELD_VERSION_(MAJOR|MINOR|PATCH) [0-9]+$")
+foreach(part MAJOR MINOR PATCH)
+  if(NOT meld_version_lines MATCHES "#define MELD_VERSION_${part} ([0-9]+)")
+    message(FATAL_ERROR "include/meld/core/config.hpp has no line '#define MELD_VERSION_${part} <digits>'")
+  endif()
+  set(meld_version_${part} ${CMAKE_MATCH_1})
+endforeach()
+project(meld VERSION ${meld_version_MAJOR}.${meld_version_MINOR}.${meld_version_PATCH} LANGUAGES CXX
         DESCRIPTION "Adaptive coupled FE-EFG analysis of 3D solids at finite strain")
+# tests/core/test_version.cpp checks the header against the version CMake ended up with; only that
+# target gets the definition, so no other object is rebuilt for it.
+add_compile_definitions(
+  "$<$<STREQUAL:$<TARGET_PROPERTY:NAME>,meld_test_core>:MELD_CMAKE_PROJECT_VERSION=\"${PROJECT_VERSION}\">")
 
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)

@@ -46,11 +46,6 @@ struct PointTable {
     return (has_test_gradients() ? dNt : dN).middleCols(offset[static_cast<std::size_t>(q)], num_nodes(q));
   }
   auto values(Index q) const { return N.segment(offset[static_cast<std::size_t>(q)], num_nodes(q)); }
-  double total_weight() const {
-    double s = 0.0;
-    for (double w : weight) s += w;
-    return s;
-  }
 
   /// Append a point; `n` (n) values and `g` (Dim x n) gradients for the nodes `ids`.
   template <class Ids, class Values, class Grads>
