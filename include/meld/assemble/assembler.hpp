@@ -44,6 +44,32 @@ struct AssemblyReport {
 };
 
 /// Assembles residual and tangent of a fixed discretisation (point table + DOF map).
+/// Deformation gradient `F = I + sum_a u_a (x) grad N_a` at point q of a table for displacements `u`
+/// (full DOF vector, node * Dim + k).
+template <int Dim>
+Mat<Dim> deformation_gradient(const PointTable<Dim>& T, Index q, const Eigen::VectorXd& u) {
+  Mat<Dim> F = Mat<Dim>::Identity();
+  const auto ids = T.nodes(q);
+  const auto G = T.grads(q);
+  for (std::size_t a = 0; a < ids.size(); ++a)
+    F.noalias() += u.template segment<Dim>(ids[a] * Dim) * G.col(static_cast<Eigen::Index>(a)).transpose();
+  return F;
+}
+
+/// The deformation gradient the material sees at point q: `F`, or `F-bar = (J0 / J)^(1/Dim) F` for
+/// an F-bar point of `T` (`centres` holds the points where `J0` is taken; nullptr: no F-bar).
+/// Returns `F` unchanged if a determinant is not positive.
+template <int Dim>
+Mat<Dim> material_deformation_gradient(const PointTable<Dim>& T, const PointTable<Dim>* centres, Index q,
+                                       const Eigen::VectorXd& u) {
+  const Mat<Dim> F = deformation_gradient(T, q, u);
+  const Index z = centres ? T.fbar_point[static_cast<std::size_t>(q)] : Index(-1);
+  if (z < 0) return F;
+  const double J = F.determinant(), J0 = deformation_gradient(*centres, z, u).determinant();
+  if (!(J > 0.0) || !(J0 > 0.0)) return F;
+  return std::pow(J0 / J, 1.0 / Dim) * F;
+}
+
 template <int Dim>
 class Assembler {
  public:
@@ -124,22 +150,12 @@ class Assembler {
   /// The deformation gradient the material sees at point q: `F`, or `F-bar = (J0 / J)^(1/Dim) F`
   /// for an F-bar point. Returns `F` unchanged if a determinant is not positive.
   Mat<Dim> material_deformation_gradient(Index q, const Eigen::VectorXd& u) const {
-    const Mat<Dim> F = deformation_gradient(*pts_, q, u);
-    const Index z = centres_ ? pts_->fbar_point[static_cast<std::size_t>(q)] : Index(-1);
-    if (z < 0) return F;
-    const double J = F.determinant(), J0 = deformation_gradient(*centres_, z, u).determinant();
-    if (!(J > 0.0) || !(J0 > 0.0)) return F;
-    return std::pow(J0 / J, 1.0 / Dim) * F;
+    return meld::material_deformation_gradient(*pts_, centres_, q, u);
   }
 
   /// Deformation gradient at point q of a table for displacements u (full DOF vector).
   static Mat<Dim> deformation_gradient(const PointTable<Dim>& T, Index q, const Eigen::VectorXd& u) {
-    Mat<Dim> F = Mat<Dim>::Identity();
-    const auto ids = T.nodes(q);
-    const auto G = T.grads(q);
-    for (std::size_t a = 0; a < ids.size(); ++a)
-      F.noalias() += u.template segment<Dim>(ids[a] * Dim) * G.col(static_cast<Eigen::Index>(a)).transpose();
-    return F;
+    return meld::deformation_gradient(T, q, u);
   }
 
  private:
