@@ -10,6 +10,7 @@
 #include <cmath>
 #include <random>
 #include <string>
+#include <utility>
 #include <vector>
 
 #if defined(MELD_HAVE_OPENMP)
@@ -716,4 +717,99 @@ TEST_CASE_TEMPLATE("a node outside its box is an error naming it", T, std::integ
   meld::VoronoiOptions bad;
   bad.batch = 0;
   CHECK_THROWS_AS(meld::voronoi(tree, Box<Dim>{}, bad), meld::Error);
+}
+
+// ---- failures are values inside, meld::Error outside ----------------------------------------------
+
+TEST_CASE_TEMPLATE("a clip reports its outcome; one that would remove the whole cell changes nothing", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  constexpr int Dim = T::value;
+  using meld::detail::Clip;
+  // The box [0.5, 1] x [-1, 1]^(Dim-1) relative to a node outside it: the bisector of a node at
+  // p = 0.8 e_0 (the plane x = 0.4) has every vertex strictly outside, which a real cell never sees.
+  Vec<Dim> lo = Vec<Dim>::Constant(-1.0), hi = Vec<Dim>::Ones();
+  lo[0] = 0.5;
+  const double eps = 1e-12, v0 = Dim == 2 ? 1.0 : 2.0;
+  meld::detail::ConvexCell<Dim> cell;
+  cell.reset(lo, hi);
+  cell.finish(eps);
+  REQUIRE(cell.volume() == doctest::Approx(v0).epsilon(1e-14));
+  const double v_start = cell.volume(), r2 = cell.max_r2();
+  Vec<Dim> p = Vec<Dim>::Zero();
+  p[0] = 0.8;
+  CHECK(cell.clip(p, 0.64, 7, eps) == Clip::kInconsistent);
+  cell.finish(eps);
+  CHECK(cell.volume() == v_start);  // bitwise: nothing moved
+  CHECK(cell.max_r2() == r2);
+  std::vector<Index> nb;
+  cell.neighbours(nb);
+  CHECK(nb.empty());
+  // The cell is still usable: a plane beyond it changes nothing, one through x = 0.75 halves it.
+  p[0] = 3.0;
+  CHECK(cell.clip(p, 9.0, 8, eps) == Clip::kUnchanged);
+  p[0] = 1.5;
+  CHECK(cell.clip(p, 2.25, 9, eps) == Clip::kCut);
+  cell.finish(eps);
+  CHECK(cell.volume() == doctest::Approx(v0 / 2).epsilon(1e-14));
+  cell.neighbours(nb);
+  CHECK(nb == std::vector<Index>{9});
+}
+
+TEST_CASE_TEMPLATE("a cell whose labels stay inconsistent at every band is a failure naming its node", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  constexpr int Dim = T::value;
+  // Node 0 is given a box it does not lie in (the public functions refuse that before building), so
+  // the bisector with node 1 puts the whole box outside on every attempt.
+  PointMatrix<Dim> P = PointMatrix<Dim>::Constant(Dim, 2, 0.5);
+  P(0, 0) = 0.1;
+  P(0, 1) = 0.3;
+  KdTree<Dim> tree(P);
+  Box<Dim> box;
+  box.lo[0] = 0.6;
+  meld::detail::VoronoiCellBuilder<Dim> builder(tree, {32, 1e-10});
+  const auto failure = builder.build(0, box);
+  REQUIRE(failure.has_value());
+  CHECK(failure->kind == meld::detail::CellFailure::kInconsistent);
+  CHECK(failure->node == 0);
+  CHECK_THROWS_WITH_AS(failure->raise(),
+                       doctest::Contains("the cell of node 0 could not be built consistently"), meld::Error);
+  // With its own box the same node builds, and the builder is reusable after the failure.
+  CHECK_FALSE(builder.build(0, Box<Dim>{}).has_value());
+  CHECK(builder.cell().volume() == doctest::Approx(0.2).epsilon(1e-14));
+  CHECK(builder.h() == doctest::Approx(std::sqrt(0.01 + (Dim - 1) * 0.25)).epsilon(1e-14));
+}
+
+TEST_CASE_TEMPLATE("several coincident pairs: the error names the lowest failing node, whatever the threads",
+                   T, std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  constexpr int Dim = T::value;
+  auto P = random_cloud<Dim>(3000, 9);
+  for (const auto& [a, b] : {std::pair<Index, Index>{2900, 2990}, {7, 1500}, {40, 41}}) {
+    P.col(b) = P.col(a);
+    P(0, b) += 1e-13;
+  }
+  KdTree<Dim> tree(P);
+  auto message = [&] {
+    std::string msg;
+    try {
+      meld::voronoi(tree, Box<Dim>{});
+    } catch (const meld::Error& e) {
+      msg = e.what();
+    }
+    return msg;
+  };
+#if defined(MELD_HAVE_OPENMP)
+  const int saved = omp_get_max_threads();
+  omp_set_num_threads(1);
+  const std::string one = message();
+  omp_set_num_threads(std::max(2, saved));
+  const std::string many = message();
+  omp_set_num_threads(saved);
+  CHECK(one == many);
+#else
+  const std::string one = message();
+#endif
+  CHECK(one.find("voronoi: nodes 7 and 1500 coincide (distance ") == 0);
+  // Its own cell alone reports the same pair.
+  CHECK_THROWS_WITH_AS(meld::voronoi_cell(tree, 1500, Box<Dim>{}),
+                       doctest::Contains("nodes 7 and 1500 coincide"), meld::Error);
 }
