@@ -5,8 +5,9 @@ set -euo pipefail
 # switched off when absent); installed here because the examples' default solver for unsymmetric
 # tangents is UMFPACK when present, about 3 times faster than Eigen's SparseLU on refined EFG zones.
 # OpenBLAS's OpenMP variant shares meld's OpenMP threads instead of starting its own.
+# python3-vtk9: tests/io/test_vtu.cpp reads the written .vtu/.pvd back with VTK's own reader.
 packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev
-  libsuitesparse-dev libopenblas-openmp-dev)
+  libsuitesparse-dev libopenblas-openmp-dev python3-vtk9)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
