@@ -23,6 +23,6 @@ foreach(folder core geometry approx mesh fe material assemble solve efg adapt io
   meld_add_test_folder(${folder})
 endforeach()
 
-add_subdirectory(efg/compile_fail)
+add_subdirectory(failtest)
 add_subdirectory(headers)
 add_subdirectory(consumer)

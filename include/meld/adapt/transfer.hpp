@@ -15,7 +15,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <concepts>
 #include <cstdint>
 #include <span>
 #include <vector>
@@ -150,14 +149,6 @@ struct TransferReport {
 
 namespace detail {
 
-template <class Material>
-concept SpatialHistory = requires(const Material& m, const Mat<3>& F, const typename Material::State& s,
-                                  std::array<double, Material::history_size> v,
-                                  typename Material::State& out) {
-  { m.pack_spatial(F, s) } -> std::same_as<std::array<double, Material::history_size>>;
-  { m.unpack_spatial(F, v, out) } -> std::same_as<MaterialStatus>;
-};
-
 template <int Dim, ConstitutiveModel Material>
 std::vector<typename Material::State> transfer_history(const Material& material,
                                                        const PointMatrix<Dim>& old_X,
@@ -166,6 +157,10 @@ std::vector<typename Material::State> transfer_history(const Material& material,
                                                        const PointMatrix<Dim>& new_X,
                                                        std::span<const Mat<3>> F_new, double exact_tolerance,
                                                        TransferReport* report, PointFitParams fit_params) {
+  static_assert(!partial_spatial_history_transfer<Material>,
+                "meld::transfer_history: the Material declares pack_spatial or unpack_spatial but does not "
+                "model meld::SpatialHistoryTransfer: it needs both members, with the signatures of "
+                "docs/concepts.md#spatialhistorytransfer (or neither, for the referential transfer)");
   using State = typename Material::State;
   constexpr int m = Material::history_size;
   MELD_ASSERT(static_cast<Index>(old_states.size()) == old_X.cols(),
@@ -173,7 +168,7 @@ std::vector<typename Material::State> transfer_history(const Material& material,
   MELD_ASSERT(static_cast<Index>(F_new.size()) == new_X.cols(), "transfer_history: one F per new point");
   MELD_ASSERT(!F_old || static_cast<Index>(F_old->size()) == old_X.cols(),
               "transfer_history: one old F per old point");
-  constexpr bool can_spatial = SpatialHistory<Material>;
+  constexpr bool can_spatial = SpatialHistoryTransfer<Material>;
   const bool spatial = can_spatial && F_old != nullptr;
   Eigen::MatrixXd packed(old_X.cols(), m);
   for (Index q = 0; q < old_X.cols(); ++q) {
@@ -262,11 +257,13 @@ std::vector<typename Material::State> transfer_history(const Material& material,
 /// EFG approximation of a converted or refined zone is not the old interpolation): a plastic
 /// zone's strains are far larger than its elastic strains, so keeping a referential history
 /// (`C_p^{-1}`) under a slightly different `F` would change the stress by many times the yield
-/// stress. Where the material offers `pack_spatial` / `unpack_spatial` (J2FiniteStrain: the
-/// spatial elastic log strain and `eps_p`), the state is transferred as it is seen at the old
-/// deformation `F_old[p]` and rebuilt at `F_new[q]`: the deviatoric stress is carried over, the
-/// volume change follows the new field. A coincident point whose `F` is unchanged keeps its state
-/// bit for bit. Materials without those members fall back to the referential transfer above.
+/// stress. Where the material models meld::SpatialHistoryTransfer (J2FiniteStrain: the spatial
+/// elastic log strain and `eps_p`), the state is packed by `pack_spatial` as it is seen at the old
+/// deformation `F_old[p]` and rebuilt by `unpack_spatial` at `F_new[q]`: the deviatoric stress is
+/// carried over, the volume change follows the new field. A coincident point whose `F` is
+/// unchanged keeps its state bit for bit. A material that declares neither member gets the
+/// referential transfer above; one that declares only one of them (or a wrong signature) does not
+/// compile (meld::partial_spatial_history_transfer).
 template <int Dim, ConstitutiveModel Material>
 std::vector<typename Material::State> transfer_history(
     const Material& material, const PointMatrix<Dim>& old_X,

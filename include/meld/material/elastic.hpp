@@ -35,6 +35,8 @@ class LinearElastic {
   struct State {};
   static constexpr std::string_view name = "linear_elastic";
   static constexpr int history_size = 0;
+  /// `A` is the constant isotropic moduli, major-symmetric (meld::has_symmetric_tangent).
+  static constexpr bool symmetric_tangent = true;
 
   /// @throws meld::Error naming the parameter if `E` or `nu` is out of range or not finite.
   explicit LinearElastic(const Params& p) : p_(p), m_(detail::elastic_moduli("LinearElastic", p.E, p.nu)) {}
@@ -107,6 +109,8 @@ class Hencky {
   struct State {};
   static constexpr std::string_view name = "hencky";
   static constexpr int history_size = 0;
+  /// Hyperelastic: `A = d^2 W / dF dF` is major-symmetric (meld::has_symmetric_tangent).
+  static constexpr bool symmetric_tangent = true;
 
   /// @throws meld::Error naming the parameter if `E` or `nu` is out of range or not finite.
   explicit Hencky(const Params& p) : p_(p), m_(detail::elastic_moduli("Hencky", p.E, p.nu)) {}

@@ -70,6 +70,9 @@ class J2FiniteStrain {
   static constexpr std::string_view name = "j2_finite_strain";
   /// Number of doubles in a packed State (what the history transfer interpolates).
   static constexpr int history_size = 7;
+  /// Associated flow with a hyperelastic (Hencky) law: the algorithmic tangent is major-symmetric
+  /// (meld::has_symmetric_tangent).
+  static constexpr bool symmetric_tangent = true;
   /// A trial state is plastic when `phi^tr > yield_tolerance * sqrt(2/3) sigma_y(eps_p)`; the
   /// tolerance keeps a state that lies on the yield surface from taking round-off plastic steps.
   static constexpr double yield_tolerance = 1e-12;
@@ -240,7 +243,8 @@ class J2FiniteStrain {
     return {c[0], c[1], c[2], c[3], c[4], c[5], s.eps_p};
   }
   /// The state as seen at the deformation `F`, for a transfer between discretisations whose
-  /// displacement fields differ (DESIGN 8): the spatial elastic log strain
+  /// displacement fields differ (DESIGN 8; with unpack_spatial the meld::SpatialHistoryTransfer
+  /// hook): the spatial elastic log strain
   /// `eps_e = 1/2 ln b_e`, `b_e = F C_p^{-1} F^T` (components xx, yy, zz, xy, yz, xz), which fixes
   /// the Kirchhoff stress, then `eps_p`. NaNs if `F` or the state is not admissible.
   std::array<double, history_size> pack_spatial(const Mat<3>& F, const State& s) const noexcept {

@@ -1,6 +1,6 @@
 // Instantiates meld::HybridSolver with a material that does not model meld::ConstitutiveModel (it
 // has no update()). Built only by the CTest test of CMakeLists.txt next to this file, which expects
-// the build to fail with HybridSolver's static_assert message. With MELD_GOOD_POLICY defined the
+// the build to fail with HybridSolver's static_assert message. With MELD_FAILTEST_GOOD defined the
 // same bundle uses meld::J2FiniteStrain and must compile (the control).
 
 #include <meld/approx/maxent.hpp>
@@ -20,6 +20,7 @@ struct NoUpdate {
   };
   static constexpr std::string_view name = "no_update";
   static constexpr int history_size = 1;
+  static constexpr bool symmetric_tangent = true;
   explicit NoUpdate(Params) {}
   State initial_state() const { return {}; }
   meld::MaterialStatus project_to_yield_surface(const meld::Mat<3>&, State&) const {
@@ -30,7 +31,7 @@ struct NoUpdate {
   static State unpack(const std::array<double, 1>& v) { return {v[0]}; }
 };
 
-#if defined(MELD_GOOD_POLICY)
+#if defined(MELD_FAILTEST_GOOD)
 using Material = meld::J2FiniteStrain;
 #else
 using Material = NoUpdate;

@@ -15,13 +15,13 @@ endif()
 execute_process(COMMAND ${CMAKE_COMMAND} --build ${BUILD_DIR} --target ${CONTROL} ${config_args}
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
 if(NOT rc EQUAL 0)
-  message(FATAL_ERROR "the control target ${CONTROL} (a valid policy bundle) does not build:\n${out}")
+  message(FATAL_ERROR "the control target ${CONTROL} (the variant that models the concept) does not build:\n${out}")
 endif()
 
 execute_process(COMMAND ${CMAKE_COMMAND} --build ${BUILD_DIR} --target ${TARGET} ${config_args}
                 RESULT_VARIABLE rc OUTPUT_VARIABLE out ERROR_VARIABLE out)
 if(rc EQUAL 0)
-  message(FATAL_ERROR "${TARGET} built, but its policy bundle violates a concept and must not compile")
+  message(FATAL_ERROR "${TARGET} built, but it violates a concept and must not compile")
 endif()
 string(FIND "${out}" "${EXPECT}" at)
 if(at LESS 0)
