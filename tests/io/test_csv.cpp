@@ -72,3 +72,46 @@ TEST_CASE("AtomicFile: the target appears only on commit, a previous file surviv
   CHECK(text == "first");
   CHECK_FALSE(std::filesystem::exists(dir / "atomic.txt.tmp"));
 }
+
+TEST_CASE("read_csv_columns: named columns in the order asked, other columns may be empty") {
+  // reaction.csv as the examples write it (DESIGN 10.3): error_percent is empty where no estimate was made.
+  const auto p = write_temp("reaction.csv",
+                            "step,displacement,reaction,newton_iterations,error_percent\n"
+                            "1,0.01,12.5,3,\n"
+                            "# a comment\n"
+                            "\n"
+                            "2, 0.02 ,2.25e1,4,7.5\n");
+  const auto t = meld::io::read_csv_columns(p, {"reaction", "displacement"});
+  CHECK(t.header == std::vector<std::string>{"reaction", "displacement"});
+  REQUIRE(t.values.rows() == 2);
+  REQUIRE(t.values.cols() == 2);
+  CHECK(t.values(0, 0) == 12.5);
+  CHECK(t.values(0, 1) == 0.01);
+  CHECK(t.values(1, 0) == 22.5);
+  CHECK(t.values(1, 1) == 0.02);
+  CHECK(t.lines == std::vector<int>{2, 5});
+  // A run that stopped before its first step: the header and no rows.
+  const auto none = meld::io::read_csv_columns(write_temp("header_only.csv", "displacement,reaction\n"),
+                                               {"displacement", "reaction"});
+  CHECK(none.values.rows() == 0);
+  CHECK(none.values.cols() == 2);
+}
+
+TEST_CASE("read_csv_columns: errors name the file, the line and the column") {
+  const std::vector<std::string> names{"displacement", "reaction"};
+  auto refused = [&](const std::string& file, const std::string& text, const std::string& message) {
+    CHECK_THROWS_WITH_AS(meld::io::read_csv_columns(write_temp(file, text), names),
+                         doctest::Contains(message.c_str()), meld::Error);
+  };
+  refused("nocol.csv", "step,displacement\n1,0.1\n",
+          "nocol.csv:1: no column 'reaction' in the header 'step,displacement'");
+  refused("short.csv", "# run 3\ndisplacement,x,reaction\n0.1,2,3\n0.2,2\n",
+          "short.csv:4: 2 fields, so no 'reaction' (field 3)");
+  refused("text.csv", "displacement,reaction\n0.1,abc\n",
+          "text.csv:2: reaction 'abc' is not a finite number");
+  refused("blank.csv", "displacement,reaction\n,1\n", "blank.csv:2: displacement '' is not a finite number");
+  refused("inf.csv", "displacement,reaction\n0.1,inf\n", "inf.csv:2: reaction 'inf'");
+  refused("empty.csv", "\n# nothing\n", "empty.csv: no header line");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv_columns("/nonexistent/reaction.csv", names),
+                       doctest::Contains("cannot open"), meld::Error);
+}

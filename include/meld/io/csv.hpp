@@ -1,13 +1,14 @@
 #pragma once
 /// @file
-/// Reading numeric CSV tables (node and point files). Blank lines and lines starting with '#' are
-/// skipped; a first line that is not numeric is taken as a header. Every error names the file and
-/// the line.
+/// Reading numeric CSV tables: whole tables (node and point files) and named columns of a table with
+/// a header (the examples' reaction.csv). Blank lines and lines starting with '#' are skipped; a
+/// first line that is not numeric is taken as a header. Every error names the file and the line.
 
 #include <meld/core/error.hpp>
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <charconv>
 #include <cmath>
 #include <filesystem>
@@ -106,6 +107,51 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
   const auto rows = static_cast<Eigen::Index>(t.lines.size());
   t.values = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
       data.data(), rows, cols);
+  return t;
+}
+
+/// Read the columns named `names`, in that order, of a CSV file whose first line (blank and '#'
+/// lines aside) is a header. The other columns may hold anything, empty fields included (as the
+/// `error_percent` column of reaction.csv does, DESIGN 10.3). The table's `header` is `names`; a
+/// file with a header and no rows gives a table of no rows. Raises meld::Error "file:line: ..." when
+/// a name is not in the header, a row has no field for one, or such a field is not a finite number.
+inline CsvTable read_csv_columns(const std::filesystem::path& file, const std::vector<std::string>& names) {
+  MELD_ASSERT(!names.empty(), "read_csv_columns: no column names");
+  std::ifstream in(file);
+  if (!in) raise("cannot open '", file.string(), "' for reading");
+  CsvTable t;
+  std::vector<std::size_t> field;  // field of each named column in a row
+  std::vector<double> data;
+  std::string line;
+  for (int line_no = 1; std::getline(in, line); ++line_no) {
+    const auto s = detail::trim(line);
+    if (s.empty() || s.front() == '#') continue;
+    const auto fields = detail::split(s);
+    if (t.header.empty()) {
+      for (const auto& name : names) {
+        const auto it = std::find(fields.begin(), fields.end(), name);
+        if (it == fields.end())
+          raise(file.string(), ":", line_no, ": no column '", name, "' in the header '", std::string(s), "'");
+        field.push_back(static_cast<std::size_t>(it - fields.begin()));
+      }
+      t.header = names;
+      continue;
+    }
+    for (std::size_t k = 0; k < names.size(); ++k) {
+      if (field[k] >= fields.size())
+        raise(file.string(), ":", line_no, ": ", fields.size(), " fields, so no '", names[k], "' (field ",
+              field[k] + 1, ")");
+      double v = 0.0;
+      if (!detail::parse_double(fields[field[k]], v) || !std::isfinite(v))
+        raise(file.string(), ":", line_no, ": ", names[k], " '", std::string(fields[field[k]]),
+              "' is not a finite number");
+      data.push_back(v);
+    }
+    t.lines.push_back(line_no);
+  }
+  if (t.header.empty()) raise(file.string(), ": no header line");
+  t.values = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
+      data.data(), static_cast<Eigen::Index>(t.lines.size()), static_cast<Eigen::Index>(names.size()));
   return t;
 }
 
