@@ -765,3 +765,70 @@ TEST_CASE("convert_cells on a conforming mesh converts exactly the cells asked f
   for (Index e = 0; e < m.num_cells(); ++e) CHECK(efg[uz(e)] == (e == 0 || e == 13));
   CHECK(meld::elements_with_hanging_nodes<3>(m, efg).empty());
 }
+
+TEST_CASE("the split pass on its own: grid nodes shared by key within a pass and by position across calls") {
+  using Splitter = meld::detail::CellSplitter<2>;
+  const int n = 4;
+  const Index a = box_cell<2>(n, 1, 1), b = a + 1;  // neighbours along x, sharing one edge
+  auto m = distorted_box<2>(n, 0.5);
+  std::vector<char> efg(uz(m.num_cells()), 1);
+  std::vector<int> levels(uz(m.num_cells()), 0);
+  std::vector<Index> parent(uz(m.num_cells()));
+  for (Index e = 0; e < m.num_cells(); ++e) parent[uz(e)] = e;
+  const auto m0 = m;
+  const auto grid = reference_grid<2>();
+  const Index nodes0 = m0.num_nodes();
+
+  // Where the planned node of every grid point of `cell` is, old or kept aside by the splitter.
+  auto check_at_grid = [&](const Splitter& s, const Splitter::GridNodes& p, Index cell) {
+    const auto Xe = m0.cell_coordinates(cell);
+    for (std::size_t g = 0; g < grid.size(); ++g) {
+      if (p.id[g] < 0) continue;
+      const meld::Vec<2> X =
+          p.id[g] < nodes0 ? meld::Vec<2>(m0.nodes.col(p.id[g])) : s.nodes().X[uz(p.id[g] - nodes0)];
+      CHECK((X - map_point<2>(Xe, grid[g])).norm() < 1e-12);
+    }
+  };
+
+  Splitter s(m, efg, levels, parent);
+  auto pa = s.grid_nodes(a);
+  CHECK(pa.fresh == 5);  // 4 edge midpoints and the centre
+  CHECK(s.nodes_after(pa) == nodes0 + 5);
+  CHECK(m.cells == m0.cells);  // looking up changes nothing
+  check_at_grid(s, pa, a);
+  s.split(a, pa);
+  CHECK(m.num_nodes() == nodes0);  // new nodes kept aside until append_nodes
+  CHECK(m.num_cells() == m0.num_cells() + 3);
+  CHECK(s.nodes().count() == 5);
+  check_at_grid(s, pa, a);
+
+  auto pb = s.grid_nodes(b);
+  CHECK(pb.fresh == 4);  // the midpoint of the shared edge was made for a
+  CHECK(s.nodes_after(pb) == nodes0 + 9);
+  std::set<Index> made_for_a(pa.id.begin(), pa.id.end()), shared;
+  for (Index id : pb.id)
+    if (id >= nodes0 && made_for_a.count(id)) shared.insert(id);
+  CHECK(shared.size() == 1);
+  check_at_grid(s, pb, b);
+  s.split(b, pb);
+  s.append_nodes();
+  CHECK(m.num_nodes() == nodes0 + 9);
+  CHECK(s.cells().refined == std::vector<Index>{a, b});
+  CHECK(s.cells().corners_before(m, a) == m0.cells[uz(a)]);
+  CHECK(s.cells().corners_before(m, b) == m0.cells[uz(b)]);
+  CHECK(s.cells().position(a + 2) == -1);
+  CHECK(levels[uz(a)] == 1);
+  CHECK(parent.size() == uz(m.num_cells()));
+  CHECK_NOTHROW(m.validate());
+
+  // A second splitter, over the refined mesh, finds the nodes of the first by position (kd-tree):
+  // b's upper neighbour shares b's top edge, whose midpoint is an old node now.
+  const Index above_b = b + n;
+  const auto m1 = m;
+  Splitter t(m, efg, levels, parent);
+  const auto pc = t.grid_nodes(above_b);
+  CHECK(pc.fresh == 4);  // the midpoint of its bottom edge is an old node now
+  Index old_new = 0;
+  for (Index id : pc.id) old_new += id >= nodes0 && id < m1.num_nodes();
+  CHECK(old_new == 1);
+}
