@@ -116,7 +116,8 @@ struct VoronoiDiagram {
 
 namespace detail {
 
-/// The whole diagram; `box_of(I)` gives node I's box.
+/// The whole diagram; `box_of(I)` gives node I's box. The input checks, then the sweep over the
+/// cells and the neighbour CSR (both in geometry/detail/); a failed cell is raised here.
 template <int Dim, class BoxOf>
 VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const VoronoiOptions& opt) {
   const CellOptions cell_opt{opt.batch, opt.coincidence_tolerance};
