@@ -4,7 +4,8 @@
 /// ShapeFunctionFamily, ConstitutiveModel, LinearSolver, and the optional history-transfer hook
 /// SpatialHistoryTransfer. Each concept lists every member the library calls on a policy, so a
 /// policy that satisfies it compiles everywhere the library uses it. Small concepts are layered
-/// into the big ones (Policy, RadialKernel, ShapeEvaluation, MaterialHistory, StressUpdate).
+/// into the big ones (Policy, RadialKernel, ShapeEvaluation, MaterialHistory, StressUpdate,
+/// DeclaresTangentSymmetry).
 /// docs/concepts.md says in prose what every member must do.
 
 #include <meld/core/material_response.hpp>
