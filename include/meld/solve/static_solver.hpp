@@ -9,12 +9,15 @@
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
+#include <meld/solve/bisection.hpp>
+#include <meld/solve/line_search.hpp>
 #include <meld/solve/linear_solvers.hpp>
 
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -173,51 +176,49 @@ class StaticSolver {
     const Eigen::VectorXd u_start = u_;
     const std::vector<State> state_start = state_;
     trial_ = state_;
-    const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
-    trial_ = state_;
+    const auto a = evaluate_forces();
     NewtonReport total;
     if (!a.ok()) {
-      total.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
+      total.failure = failure_of(a);
       return total;
     }
     Eigen::VectorXd r0(dofs_.num_equations());
     for (Index d = 0; d < dofs_.num_dofs(); ++d)
       if (dofs_.eq(d) >= 0) r0[dofs_.eq(d)] = f_int_[d];
-    double mu = 0.0, dmu = 1.0;
-    int depth = 0, cutbacks = 0;
+    double mu = 0.0;
     Eigen::VectorXd f_ext;
-    while (mu < 1.0) {
-      const double to = std::min(1.0, mu + dmu);
-      f_ext = (1.0 - to) * r0;
-      NewtonReport nr = newton(lambda_, to < 1.0 ? &f_ext : nullptr);
-      total.iterations += nr.iterations;
-      if (nr.converged) {
-        state_ = trial_;
-        mu = to;
-        total.converged = to >= 1.0;
-        total.residuals = std::move(nr.residuals);
-        total.energies = std::move(nr.energies);
-        total.step_lengths = std::move(nr.step_lengths);
-        total.plastic_points = std::move(nr.plastic_points);
-        if (depth > 0) --depth, dmu *= 2.0;
-        continue;
-      }
-      u_ = u_converged_;
+    NewtonReport failed;
+    const Bisection b = bisect(
+        1.0, params_.max_cutbacks, [&] { return mu < 1.0; },
+        [&](double dmu) {
+          const double to = std::min(1.0, mu + dmu);
+          f_ext = (1.0 - to) * r0;
+          NewtonReport nr = newton(lambda_, to < 1.0 ? &f_ext : nullptr);
+          total.iterations += nr.iterations;
+          if (!nr.converged) {
+            discard_trial();
+            failed = std::move(nr);
+            return false;
+          }
+          state_ = trial_;
+          mu = to;
+          total.converged = to >= 1.0;
+          total.residuals = std::move(nr.residuals);
+          total.energies = std::move(nr.energies);
+          total.step_lengths = std::move(nr.step_lengths);
+          total.plastic_points = std::move(nr.plastic_points);
+          return true;
+        });
+    if (!b.reached) {
+      total.converged = false;
+      total.failure =
+          detail::cat("equilibrium not restored: ", failed.failure, " (after ", b.cutbacks - 1,
+                      " bisections of the out-of-balance force, ", mu * 100.0, " % of it removed)");
+      total.residuals = std::move(failed.residuals);
+      u_ = u_start;
+      state_ = state_start;
       trial_ = state_;
-      if (++cutbacks > params_.max_cutbacks || ++depth > params_.max_cutbacks) {
-        total.converged = false;
-        total.failure =
-            detail::cat("equilibrium not restored: ", nr.failure, " (after ", cutbacks - 1,
-                        " bisections of the out-of-balance force, ", mu * 100.0, " % of it removed)");
-        total.residuals = std::move(nr.residuals);
-        u_ = u_start;
-        state_ = state_start;
-        trial_ = state_;
-        assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
-        trial_ = state_;
-        return total;
-      }
-      dmu *= 0.5;
+      evaluate_forces();
     }
     return total;
   }
@@ -229,162 +230,84 @@ class StaticSolver {
     StepReport rep;
     rep.lambda_begin = lambda_;
     rep.lambda_end = lambda_target;
-    double dl = lambda_target - lambda_;
+    const double dl = lambda_target - lambda_;
     const double dir = dl < 0.0 ? -1.0 : 1.0;
-    int depth = 0;
-    while (dir * (lambda_target - lambda_) > 1e-14 * std::abs(lambda_target)) {
-      const double to =
-          dir > 0.0 ? std::min(lambda_ + dl, lambda_target) : std::max(lambda_ + dl, lambda_target);
-      NewtonReport nr = newton(to);
-      rep.iterations += nr.iterations;
-      if (nr.converged) {
-        last_increment_ = u_ - u_converged_;
-        last_dlambda_ = to - lambda_;
-        lambda_ = to;
-        state_ = trial_;
-        ++rep.substeps;
-        rep.last = std::move(nr);
-        if (depth > 0) --depth, dl *= 2.0;  // grow back after a success
-        continue;
-      }
-      // Restore the last converged state and bisect.
-      u_ = u_converged_;
-      trial_ = state_;
-      if (++rep.cutbacks > params_.max_cutbacks || ++depth > params_.max_cutbacks) {
-        assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
-        trial_ = state_;
-        raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target,
-              "): no convergence after ", params_.max_cutbacks, " cut-backs, stuck at load factor ", lambda_,
-              " with increment ", dl, ": ", nr.failure);
-      }
-      dl *= 0.5;
+    NewtonReport failed;
+    const Bisection b = bisect(
+        dl, params_.max_cutbacks,
+        [&] { return dir * (lambda_target - lambda_) > 1e-14 * std::abs(lambda_target); },
+        [&](double increment) {
+          const double to = dir > 0.0 ? std::min(lambda_ + increment, lambda_target)
+                                      : std::max(lambda_ + increment, lambda_target);
+          NewtonReport nr = newton(to);
+          rep.iterations += nr.iterations;
+          if (!nr.converged) {
+            discard_trial();
+            failed = std::move(nr);
+            return false;
+          }
+          last_increment_ = u_ - u_converged_;
+          last_dlambda_ = to - lambda_;
+          lambda_ = to;
+          state_ = trial_;
+          ++rep.substeps;
+          rep.last = std::move(nr);
+          return true;
+        });
+    rep.cutbacks = b.cutbacks;
+    if (!b.reached) {
+      evaluate_forces();
+      raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target,
+            "): no convergence after ", params_.max_cutbacks, " cut-backs, stuck at load factor ", lambda_,
+            " with increment ", b.increment, ": ", failed.failure);
     }
     return rep;
   }
 
   /// Newton-Raphson from the converged state at the current load factor to `lambda_to`; with
-  /// `f_ext` (one entry per equation), equilibrium with those forces on the free DOFs.
+  /// `f_ext` (one entry per equation), equilibrium with those forces on the free DOFs. Each
+  /// correction is scaled by the energy line search (EnergyLineSearch, NewtonParams::
+  /// line_search_trials), which may ask for several assemblies per iteration.
   NewtonReport newton(double lambda_to, const Eigen::VectorXd* f_ext = nullptr) {
     NewtonReport r;
     u_converged_ = u_;
-    // Prescribed increments on the constrained DOFs.
-    Eigen::VectorXd du_c = Eigen::VectorXd::Zero(dofs_.num_dofs());
-    for (const auto& bc : bcs_)
-      for (Index I : bc.nodes) {
-        const Index d = I * Dim + bc.component;
-        du_c[d] = bc.value(lambda_to, X_.col(I)) - u_[d];
-      }
-    // Linear extrapolation of the last converged increment (NewtonParams::extrapolate).
-    const double dl = lambda_to - lambda_;
-    bool extrapolated =
-        params_.extrapolate && dl * last_dlambda_ > 0.0 && last_increment_.size() == u_.size();
-    if (extrapolated) {
-      u_ += (dl / last_dlambda_) * last_increment_;
-      for (const auto& bc : bcs_)
-        for (Index I : bc.nodes) u_[I * Dim + bc.component] = bc.value(lambda_to, X_.col(I));
-    }
+    const Eigen::VectorXd du_c = prescribed_increment(lambda_to);
+    bool extrapolated = extrapolate(lambda_to);
     Eigen::VectorXd kdu, du, rhs;
     Eigen::VectorXd u_base, step = Eigen::VectorXd::Zero(dofs_.num_dofs());  // u = u_base + s * step
-    const Index neq = dofs_.num_equations();
-    double e0 = 0.0, g0 = 0.0, s = 1.0;
-    // Line-search bracket of the current correction: the smallest step length at which a material
-    // point failed, and the last one at which none did (0: none yet).
-    double s_fail = 2.0, s_ok = 0.0;
-    int searches = 0;
+    double e0 = 0.0;
+    EnergyLineSearch search(params_.line_search_trials, params_.line_search_ratio);
     for (int it = 0; it <= params_.max_iterations; ++it) {
       const bool first = it == 0;
-      const bool predictor = first && !extrapolated;
-      auto clock = std::chrono::steady_clock::now();
-      const auto lap = [&clock] {
-        const auto now = std::chrono::steady_clock::now();
-        const double dt = std::chrono::duration<double>(now - clock).count();
-        clock = now;
-        return dt;
-      };
-      const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute,
-                                          predictor ? &du_c : nullptr, predictor ? &kdu : nullptr);
-      timings_.assembly += lap();
+      bool predictor = first && !extrapolated;
+      auto a = predictor ? assemble_trial(&du_c, &kdu) : assemble_trial();
       if (first && extrapolated && !a.ok()) {  // back to the tangent predictor
         extrapolated = false;
+        predictor = true;
         u_ = u_converged_;
-        --it;
-        continue;
+        a = assemble_trial(&du_c, &kdu);
       }
-      // Line search on the last correction: back off when a material point fails, and (Crisfield's
-      // energy line search) when the residual along the correction has not dropped enough,
-      // G(s) = step . r(u_base + s step) against G(0).
-      if (!first && searches < params_.line_search_trials) {
-        double g = 0.0;
-        if (a.ok())
-          for (Index d = 0; d < dofs_.num_dofs(); ++d)
-            if (const Index q = dofs_.eq(d); q >= 0) g += step[d] * ((f_ext ? (*f_ext)[q] : 0.0) - f_int_[d]);
-        const bool failed = !a.ok() || !std::isfinite(g);
-        if (failed)
-          s_fail = std::min(s_fail, s);
-        else
-          s_ok = s;
-        if (failed || std::abs(g) > params_.line_search_ratio * std::abs(g0)) {
-          double s_new = failed ? 0.5 * s : s * g0 / (g0 - g);  // secant on G(s), G(0) = g0
-          if (!std::isfinite(s_new) || s_new < 0.1 * s || s_new > 1.0)
-            s_new = failed ? 0.5 * s : std::clamp(s_new, 0.1 * s, 1.0);
-          // Never return to a step length known to fail: bisect towards it instead.
-          if (s_new >= s_fail) s_new = 0.5 * (s + s_fail);
-          if (failed || std::abs(s_new - s) > 0.05 * s) {
-            s = s_new;
-            u_ = u_base + s * step;
-            ++searches;
-            --it;
-            continue;
-          }
+      // Along the last correction, assemble again at every step length the line search asks for.
+      if (!first)
+        while (const auto s = search.next(a.ok(), a.ok() ? correction_work(step, f_ext) : 0.0)) {
+          u_ = u_base + *s * step;
+          a = assemble_trial();
         }
-      } else if (!first && !a.ok() && s_ok > 0.0 && s != s_ok) {
-        // Out of trials on a failing step length: fall back to the last one that worked.
-        s = s_ok;
-        u_ = u_base + s * step;
-        --it;
-        continue;
-      }
       if (!a.ok()) {
-        r.failure = detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
+        r.failure = failure_of(a);
         return r;
       }
-      // Residual on the free DOFs (no external forces: the loading is by prescribed displacements,
-      // f_ext only while equilibrate() removes an out-of-balance force in stages).
-      rhs.resize(neq);
-      for (Index d = 0; d < dofs_.num_dofs(); ++d)
-        if (dofs_.eq(d) >= 0) rhs[dofs_.eq(d)] = -f_int_[d];
-      if (f_ext) rhs += *f_ext;
-      double ref = 0.0, free_norm = rhs.norm();
-      for (Index d = 0; d < dofs_.num_dofs(); ++d)
-        if (dofs_.eq(d) < 0) ref += f_int_[d] * f_int_[d];
-      ref = std::sqrt(ref);
+      const double ref = out_of_balance(f_ext, rhs), free_norm = rhs.norm();
       if (!predictor) {
         const double rel = free_norm / std::max(ref, 1e-300);
         r.residuals.push_back(rel);
-        r.step_lengths.push_back(s);
+        r.step_lengths.push_back(search.length());
         r.plastic_points.push_back(a.plastic_points);
         if (!std::isfinite(rel)) {
           r.failure = "the residual is not finite";
           return r;
         }
-        // Energy of the last correction, relative to the first one or, when the step starts in
-        // equilibrium with nothing to do, to the work of the internal forces.
-        const double e_ref = std::max(e0, std::abs(f_int_.dot(u_)));
-        const double e = r.energies.empty() ? 1.0 : r.energies.back() * e0 / std::max(e_ref, 1e-300);
-        const bool force_ok = rel <= params_.tolerance || free_norm == 0.0;
-        bool energy_ok = e <= params_.energy_tolerance;
-        if (force_ok && !energy_ok && !r.energies.empty()) {
-          // The last correction measures the error of the previous iterate, not of this one: with
-          // quadratic convergence it is still large when the residual has already dropped far below
-          // its tolerance. The correction this residual would need, solved with the last
-          // factorisation (one solve, no factorisation), measures the error that is left.
-          lap();
-          const auto pst = solver_.solve(rhs, du);
-          timings_.solve += lap();
-          if (pst == SolverStatus::ok)
-            energy_ok = std::abs(du.dot(rhs)) <= params_.energy_tolerance * std::max(e_ref, 1e-300);
-        }
-        if (force_ok && energy_ok) {
+        if (has_converged(r, rel, free_norm, e0, rhs, du)) {
           r.converged = true;
           return r;
         }
@@ -396,20 +319,8 @@ class StaticSolver {
       } else {
         rhs -= kdu;
       }
-      lap();
-      const auto fst = solver_.factorize(assembler_->matrix());
-      timings_.factorization += lap();
-      ++timings_.factorizations;
-      if (fst != SolverStatus::ok) {
-        r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(fst));
-        return r;
-      }
-      const auto sst = solver_.solve(rhs, du);
-      timings_.solve += lap();
-      if (auto st = sst; st != SolverStatus::ok) {
-        r.failure = detail::cat("linear solver '", Solver::name, "': ", to_string(st));
-        return r;
-      }
+      r.failure = solve_correction(rhs, du);
+      if (!r.failure.empty()) return r;
       ++r.iterations;
       // Energy norm of the correction, relative to the first one.
       const double e = std::abs(du.dot(rhs));
@@ -419,11 +330,7 @@ class StaticSolver {
       u_base = u_;
       step.setZero();
       dofs_.add_free(du, step);
-      g0 = du.dot(rhs);
-      s = 1.0;
-      s_fail = 2.0;
-      s_ok = 0.0;
-      searches = 0;
+      search.restart(du.dot(rhs));
       u_ += step;
     }
     r.failure = detail::cat("no convergence in ", params_.max_iterations, " iterations (relative residual ",
@@ -432,6 +339,121 @@ class StaticSolver {
   }
 
  private:
+  /// Seconds of `f()` added to `seconds`; returns what f returns.
+  template <class F>
+  static auto timed(double& seconds, F f) {
+    const auto start = std::chrono::steady_clock::now();
+    auto result = f();
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return result;
+  }
+
+  /// The message of an assembly in which a material point failed.
+  static std::string failure_of(const AssemblyReport& a) {
+    return detail::cat("material point ", a.point, " of cell ", a.cell, ": ", to_string(a.status));
+  }
+
+  /// Drop the trial state of a failed attempt: back to the last converged displacement and history.
+  void discard_trial() {
+    u_ = u_converged_;
+    trial_ = state_;
+  }
+
+  /// The internal forces at u_ from the committed history (no tangent); the trial history is left
+  /// equal to the committed one.
+  AssemblyReport evaluate_forces() {
+    const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+    trial_ = state_;
+    return a;
+  }
+
+  /// Residual, tangent and trial history at u_; with `du_c` and `kdu`, also the predictor term
+  /// `kdu = K_fc du_c` of the prescribed increments.
+  AssemblyReport assemble_trial(const Eigen::VectorXd* du_c = nullptr, Eigen::VectorXd* kdu = nullptr) {
+    return timed(timings_.assembly, [&] {
+      return assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute, du_c, kdu);
+    });
+  }
+
+  /// Increments of the prescribed values from u_ to their values at `lambda_to` (a full DOF
+  /// vector, zero on the free DOFs).
+  Eigen::VectorXd prescribed_increment(double lambda_to) const {
+    Eigen::VectorXd du_c = Eigen::VectorXd::Zero(dofs_.num_dofs());
+    for (const auto& bc : bcs_)
+      for (Index I : bc.nodes) {
+        const Index d = I * Dim + bc.component;
+        du_c[d] = bc.value(lambda_to, X_.col(I)) - u_[d];
+      }
+    return du_c;
+  }
+
+  /// Linear extrapolation of the last converged increment to `lambda_to` (NewtonParams::
+  /// extrapolate), the prescribed values set exactly; false, and u_ unchanged, when there is no
+  /// previous increment in the same direction.
+  bool extrapolate(double lambda_to) {
+    const double dl = lambda_to - lambda_;
+    if (!(params_.extrapolate && dl * last_dlambda_ > 0.0 && last_increment_.size() == u_.size()))
+      return false;
+    u_ += (dl / last_dlambda_) * last_increment_;
+    for (const auto& bc : bcs_)
+      for (Index I : bc.nodes) u_[I * Dim + bc.component] = bc.value(lambda_to, X_.col(I));
+    return true;
+  }
+
+  /// The line search's G(s) = step . (f_ext - f_int) over the free DOFs at the current iterate.
+  double correction_work(const Eigen::VectorXd& step, const Eigen::VectorXd* f_ext) const {
+    double g = 0.0;
+    for (Index d = 0; d < dofs_.num_dofs(); ++d)
+      if (const Index q = dofs_.eq(d); q >= 0) g += step[d] * ((f_ext ? (*f_ext)[q] : 0.0) - f_int_[d]);
+    return g;
+  }
+
+  /// `rhs = f_ext - f_int` on the free DOFs (no external forces: the loading is by prescribed
+  /// displacements, f_ext only while equilibrate() removes an out-of-balance force in stages).
+  /// Returns the norm of the reactions, the force scale of NewtonParams::tolerance.
+  double out_of_balance(const Eigen::VectorXd* f_ext, Eigen::VectorXd& rhs) const {
+    rhs.resize(dofs_.num_equations());
+    for (Index d = 0; d < dofs_.num_dofs(); ++d)
+      if (dofs_.eq(d) >= 0) rhs[dofs_.eq(d)] = -f_int_[d];
+    if (f_ext) rhs += *f_ext;
+    double ref = 0.0;
+    for (Index d = 0; d < dofs_.num_dofs(); ++d)
+      if (dofs_.eq(d) < 0) ref += f_int_[d] * f_int_[d];
+    return std::sqrt(ref);
+  }
+
+  /// Whether the iterate with relative residual `rel` (absolute `free_norm`, right-hand side `rhs`)
+  /// is converged: the residual and the energy of the correction both within their tolerances.
+  /// May solve for `du` with the last factorisation.
+  bool has_converged(const NewtonReport& r, double rel, double free_norm, double e0,
+                     const Eigen::VectorXd& rhs, Eigen::VectorXd& du) {
+    // Energy of the last correction, relative to the first one or, when the step starts in
+    // equilibrium with nothing to do, to the work of the internal forces.
+    const double e_ref = std::max(e0, std::abs(f_int_.dot(u_)));
+    const double e = r.energies.empty() ? 1.0 : r.energies.back() * e0 / std::max(e_ref, 1e-300);
+    const bool force_ok = rel <= params_.tolerance || free_norm == 0.0;
+    bool energy_ok = e <= params_.energy_tolerance;
+    if (force_ok && !energy_ok && !r.energies.empty()) {
+      // The last correction measures the error of the previous iterate, not of this one: with
+      // quadratic convergence it is still large when the residual has already dropped far below
+      // its tolerance. The correction this residual would need, solved with the last
+      // factorisation (one solve, no factorisation), measures the error that is left.
+      if (timed(timings_.solve, [&] { return solver_.solve(rhs, du); }) == SolverStatus::ok)
+        energy_ok = std::abs(du.dot(rhs)) <= params_.energy_tolerance * std::max(e_ref, 1e-300);
+    }
+    return force_ok && energy_ok;
+  }
+
+  /// Factorise the tangent and solve `K du = rhs`; the failure, empty when both succeed.
+  std::string solve_correction(const Eigen::VectorXd& rhs, Eigen::VectorXd& du) {
+    const auto fst = timed(timings_.factorization, [&] { return solver_.factorize(assembler_->matrix()); });
+    ++timings_.factorizations;
+    const auto st =
+        fst == SolverStatus::ok ? timed(timings_.solve, [&] { return solver_.solve(rhs, du); }) : fst;
+    return st == SolverStatus::ok ? std::string()
+                                  : detail::cat("linear solver '", Solver::name, "': ", to_string(st));
+  }
+
   const PointTable<Dim>* points_;
   const PointTable<Dim>* centres_;
   DofMap<Dim> dofs_;
