@@ -7,8 +7,8 @@
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/mesh/mesh.hpp>
-#include <meld/mesh/reference_cell.hpp>
 
 #include <Eigen/Core>
 
@@ -26,7 +26,8 @@ namespace meld {
 /// Polynomial basis of the patch fits, in coordinates shifted to the patch's node.
 enum class ZzBasis : int {
   linear,       ///< complete linear: `1, x, y (, z)`, Dim + 1 terms (the default)
-  multilinear,  ///< the element's own terms: `1, x, y, xy` (2D), `1, x, y, z, xy, yz, zx, xyz` (3D)
+  multilinear,  ///< the terms of quad4 / hex8: `1, x, y, xy` (2D), `1, x, y, z, xy, yz, zx, xyz` (3D);
+                ///< for tensor-product cells only (meld::TensorProductCell)
 };
 
 /// Options of meld::zz_recover.
@@ -100,9 +101,10 @@ void zz_compress(Index n, Index count, KeyOf key_of, std::vector<Index>& offset,
       ids[static_cast<std::size_t>(next[static_cast<std::size_t>(k)]++)] = i;
 }
 
-template <int Dim>
-ZzTopology zz_topology(const Mesh<Dim>& mesh, std::span<const char> is_fe, const PointTable<Dim>& points) {
-  constexpr int nv = corners_per_cell<Dim>, nf = faces_per_cell<Dim>, nfv = corners_per_face<Dim>;
+template <int Dim, ReferenceCell Cell>
+ZzTopology zz_topology(const Mesh<Dim, Cell>& mesh, std::span<const char> is_fe,
+                       const PointTable<Dim>& points) {
+  constexpr int nv = Cell::num_corners, nf = Cell::num_faces, nfv = Cell::Face::num_corners;
   const Index nn = mesh.num_nodes(), nc = mesh.num_cells();
   const auto fe = [&](Index c) { return is_fe[static_cast<std::size_t>(c)] != 0; };
   ZzTopology t;
@@ -135,7 +137,7 @@ ZzTopology zz_topology(const Mesh<Dim>& mesh, std::span<const char> is_fe, const
     if (!fe(c)) continue;
     const auto& cn = mesh.cells[static_cast<std::size_t>(c)];
     for (int f = 0; f < nf; ++f) {
-      const auto fc = face_corners<Dim>(f);
+      const auto fc = Cell::face_corners(f);
       for (Index d : t.cells_of(cn[static_cast<std::size_t>(fc[0])])) {
         if (d == c) continue;
         const auto& dn = mesh.cells[static_cast<std::size_t>(d)];
@@ -155,7 +157,7 @@ ZzTopology zz_topology(const Mesh<Dim>& mesh, std::span<const char> is_fe, const
     if (!fe(c)) continue;
     for (int f = 0; f < nf; ++f)
       if (!shared[static_cast<std::size_t>(c * nf + f)])
-        for (int a : face_corners<Dim>(f))
+        for (int a : Cell::face_corners(f))
           t.boundary[static_cast<std::size_t>(
               mesh.cells[static_cast<std::size_t>(c)][static_cast<std::size_t>(a)])] = 1;
   }
@@ -166,7 +168,7 @@ ZzTopology zz_topology(const Mesh<Dim>& mesh, std::span<const char> is_fe, const
 /// `xy (, yz, zx, xyz)`. The linear basis is the first Dim + 1 terms, so fits with fewer terms use
 /// leading blocks.
 template <int Dim>
-constexpr std::array<int, corners_per_cell<Dim>> zz_term_axes() {
+constexpr std::array<int, 1 << Dim> zz_term_axes() {
   if constexpr (Dim == 2)
     return {0, 1, 2, 3};
   else
@@ -176,7 +178,7 @@ constexpr std::array<int, corners_per_cell<Dim>> zz_term_axes() {
 /// Basis terms at `x`: `p_i = prod_{k in axes_i} x_k`.
 template <int Dim, int Terms>
 Eigen::Matrix<double, Terms, 1> zz_basis(const Vec<Dim>& x) {
-  static_assert(Terms == Dim + 1 || Terms == corners_per_cell<Dim>);
+  static_assert(Terms == Dim + 1 || Terms == 1 << Dim);
   constexpr auto axes = zz_term_axes<Dim>();
   Eigen::Matrix<double, Terms, 1> p;
   for (int i = 0; i < Terms; ++i) {
@@ -370,13 +372,13 @@ struct ZzPatchFit {
   }
 };
 
-template <int Dim, int Terms>
-ZzRecovery zz_recover_with(const Mesh<Dim>& mesh, std::span<const char> is_fe, const PointTable<Dim>& points,
-                           const Eigen::MatrixXd& values, double tolerance) {
-  constexpr int nv = corners_per_cell<Dim>;
+template <int Dim, int Terms, ReferenceCell Cell>
+ZzRecovery zz_recover_with(const Mesh<Dim, Cell>& mesh, std::span<const char> is_fe,
+                           const PointTable<Dim>& points, const Eigen::MatrixXd& values, double tolerance) {
+  constexpr int nv = Cell::num_corners;
   const Index nn = mesh.num_nodes(), nc = mesh.num_cells();
   const Eigen::Index k = values.cols();
-  const ZzTopology t = zz_topology<Dim>(mesh, is_fe, points);
+  const ZzTopology t = zz_topology(mesh, is_fe, points);
   ZzCellMoments<Dim, Terms> mom(nc, k);
 
   // Interior nodes keep their fit (coefficients and scaling) for the boundary nodes around them.
@@ -493,7 +495,8 @@ ZzRecovery zz_recover_with(const Mesh<Dim>& mesh, std::span<const char> is_fe, c
 /// not depend on the number of threads.
 ///
 /// @tparam Dim 2 or 3
-/// @param mesh the mesh (quad4 / hex8)
+/// @tparam Cell any meld::ReferenceCell; ZzBasis::multilinear needs a meld::TensorProductCell
+/// @param mesh the mesh
 /// @param is_fe one flag per cell: nonzero for FE elements; only these cells and their points take part
 /// @param points the integration-point table; only points whose cell is FE are used
 /// @param values `points.size() x k`: row q holds the k components sampled at point q (rows of
@@ -501,17 +504,21 @@ ZzRecovery zz_recover_with(const Mesh<Dim>& mesh, std::span<const char> is_fe, c
 /// @param params basis and rank tolerance (ZzParams; linear basis by default)
 /// @return `nodal` (`num_nodes x k`, the recovered value at every corner node of an FE element, zero
 ///         elsewhere), `valid` and `source` per node
-template <int Dim>
-ZzRecovery zz_recover(const Mesh<Dim>& mesh, std::span<const char> is_fe, const PointTable<Dim>& points,
+template <int Dim, ReferenceCell Cell>
+ZzRecovery zz_recover(const Mesh<Dim, Cell>& mesh, std::span<const char> is_fe, const PointTable<Dim>& points,
                       const Eigen::MatrixXd& values, ZzParams params = {}) {
   MELD_ASSERT(static_cast<Index>(is_fe.size()) == mesh.num_cells(),
               "zz_recover: is_fe needs one flag per cell");
   MELD_ASSERT(values.rows() == points.size(), "zz_recover: values needs one row per integration point");
   if (!(params.rank_tolerance > 0.0 && params.rank_tolerance < 1.0))
     raise("zz_recover: rank_tolerance must lie in (0, 1), got ", params.rank_tolerance);
-  if (params.basis == ZzBasis::multilinear)
-    return detail::zz_recover_with<Dim, corners_per_cell<Dim>>(mesh, is_fe, points, values,
-                                                               params.rank_tolerance);
+  if (params.basis == ZzBasis::multilinear) {
+    if constexpr (TensorProductCell<Cell>)
+      return detail::zz_recover_with<Dim, 1 << Dim>(mesh, is_fe, points, values, params.rank_tolerance);
+    else
+      raise("zz_recover: the multilinear basis is the basis of tensor-product cells, not of ", Cell::name,
+            " (use ZzBasis::linear)");
+  }
   return detail::zz_recover_with<Dim, Dim + 1>(mesh, is_fe, points, values, params.rank_tolerance);
 }
 

@@ -9,6 +9,7 @@
 #include <meld/core/types.hpp>
 #include <meld/fe/element.hpp>
 #include <meld/fe/gauss.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/mesh/mesh.hpp>
 
 #include <span>
@@ -103,27 +104,31 @@ struct PointTable {
   }
 };
 
-/// FE integration points of the given cells with an `order`^Dim Gauss rule. With `fbar`, also
-/// fills `centres` with one centre point per cell and links every Gauss point to it.
-/// Raises meld::Error naming the element if det J is not positive at a Gauss point.
-template <int Dim>
-void add_fe_points(const Mesh<Dim>& mesh, std::span<const Index> cells, int order, PointTable<Dim>& table,
-                   PointTable<Dim>* centres = nullptr) {
-  const TensorGauss<Dim> rule(order);
-  Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
-  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
+/// FE integration points of the given cells with the cell's Gauss rule of the given order
+/// (`Cell::gauss(order)`: `order`^Dim points on quad4 / hex8). With `fbar`, also fills `centres`
+/// with one centre point per cell (weight: the cell's volume at the centre's det J) and links every
+/// Gauss point to it. Raises meld::Error naming the element if det J is not positive at a point.
+template <int Dim, ReferenceCell Cell>
+void add_fe_points(const Mesh<Dim, Cell>& mesh, std::span<const Index> cells, int order,
+                   PointTable<Dim>& table, PointTable<Dim>* centres = nullptr) {
+  const QuadratureRule<Dim> rule = Cell::gauss(order);
+  const Vec<Dim> xi_centre = reference_centre<Cell>();
+  const double measure = centres ? reference_measure<Cell>() : 0.0;
+  ShapeVector<Cell> N;
+  ShapeGradients<Cell> dN;
   for (Index e : cells) {
     const auto Xe = mesh.cell_coordinates(e);
     const auto& ids = mesh.cells[static_cast<std::size_t>(e)];
     Index centre = -1;
     if (centres) {
-      const double detJ = cell_shape_gradients<Dim>(Xe, Vec<Dim>::Zero(), N, dN);
+      const double detJ = cell_shape_gradients<Dim, Cell>(Xe, xi_centre, N, dN);
       if (!(detJ > 0.0)) raise("element ", mesh.cell_id(e), ": det J = ", detJ, " at its centre");
       centre = centres->size();
-      centres->add(detJ * (1 << Dim), Xe * N, e, ids, N, dN);
+      centres->add(detJ * measure, Xe * N, e, ids, N, dN);
     }
     for (int q = 0; q < rule.size(); ++q) {
-      const double detJ = cell_shape_gradients<Dim>(Xe, rule.points[static_cast<std::size_t>(q)], N, dN);
+      const double detJ =
+          cell_shape_gradients<Dim, Cell>(Xe, rule.points[static_cast<std::size_t>(q)], N, dN);
       if (!(detJ > 0.0))
         raise("element ", mesh.cell_id(e), " is inverted or degenerate: det J = ", detJ, " at Gauss point ",
               q);

@@ -9,13 +9,14 @@
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
-#include <meld/fe/element.hpp>
 #include <meld/fe/gauss.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/geometry/box.hpp>
 #include <meld/geometry/kdtree.hpp>
 #include <meld/geometry/voronoi.hpp>
 #include <meld/mesh/locate.hpp>
 #include <meld/mesh/mesh.hpp>
+#include <meld/mesh/topology.hpp>
 
 #include <Eigen/Geometry>
 
@@ -44,7 +45,8 @@ class EfgZone {
   /// Build the zone of the given background cells of `mesh` with support factor `dmax`
   /// (`d_I = dmax h_I`). Each node's Voronoi cell is clipped to the bounding box of its incident
   /// EFG cells, which keeps the spacing local in graded meshes and next to holes.
-  EfgZone(const Mesh<Dim>& mesh, std::vector<Index> cells, double dmax)
+  template <ReferenceCell Cell>
+  EfgZone(const Mesh<Dim, Cell>& mesh, std::vector<Index> cells, double dmax)
       : cells_(std::move(cells)), dmax_(dmax) {
     if (!(dmax > 0.0)) raise("EFG zone: the support factor d_max must be positive, got ", dmax);
     std::sort(cells_.begin(), cells_.end());
@@ -103,7 +105,8 @@ class EfgZone {
   /// On strongly anisotropic or graded cells `dmax h_I` may not reach across a node's own cell, and
   /// a Gauss point `x` of cell `c` then lies outside the convex hull of its support. Raise the
   /// radius of every corner of `c` to at least `factor |x - X_I|` so the point sees its whole cell.
-  void widen_to_reach(const Mesh<Dim>& mesh, Index c, const Vec<Dim>& x, double factor = 1.2) {
+  template <ReferenceCell Cell>
+  void widen_to_reach(const Mesh<Dim, Cell>& mesh, Index c, const Vec<Dim>& x, double factor = 1.2) {
     Eigen::VectorXd d = search_.radii();
     for (Index I : mesh.cells[static_cast<std::size_t>(c)]) {
       const Index a = local(I);
@@ -145,7 +148,8 @@ class EfgZone {
   SupportSearch<Dim> search_;
 };
 
-/// Evaluate `family` at the `order`^Dim Gauss points of every background cell of `zone` and
+/// Evaluate `family` at the Gauss points (`Cell::gauss(order)`, `order`^Dim points on quad4 / hex8)
+/// of every background cell of `zone` and
 /// append the points (reference weights, global node ids, N, grad N) to `table`, cell by cell in
 /// the zone's order. Raises meld::Error naming the cell and the point's position when an
 /// evaluation does not converge (never uses an invalid point); `table` is then as it was.
@@ -153,18 +157,16 @@ class EfgZone {
 /// Two passes over the cells, both in parallel: the first places the Gauss points, finds with one
 /// kd-tree query per cell the nodes that can reach it and counts each point's support; the second,
 /// once the table has its final size, writes node ids, N and grad N straight into it.
-template <int Dim, ShapeFunctionFamily Family>
-void add_efg_points(const Mesh<Dim>& mesh, EfgZone<Dim>& zone, const Family& family, int order,
+template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell>
+void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Family& family, int order,
                     PointTable<Dim>& table, int widen_rounds = 8) {
-  using CornerValues = Eigen::Matrix<double, corners_per_cell<Dim>, 1>;
-  using CornerGrads = Eigen::Matrix<double, Dim, corners_per_cell<Dim>>;
   if (table.has_test_gradients()) raise("add_efg_points: the table already has corrected test gradients");
   const auto& cells = zone.cells();
-  const TensorGauss<Dim> rule(order);
+  const QuadratureRule<Dim> rule = Cell::gauss(order);
   const auto nq = static_cast<std::size_t>(rule.size());
-  std::vector<CornerValues> Nr(nq);
-  std::vector<CornerGrads> dNr(nq);
-  for (std::size_t q = 0; q < nq; ++q) reference_shape<Dim>(rule.points[q], Nr[q], dNr[q]);
+  std::vector<ShapeVector<Cell>> Nr(nq);
+  std::vector<ShapeGradients<Cell>> dNr(nq);
+  for (std::size_t q = 0; q < nq; ++q) Cell::shape(rule.points[q], Nr[q], dNr[q]);
   const Index p0 = table.size(), e0 = table.offset.back();
   const auto n_cells = static_cast<std::int64_t>(cells.size());
   const Index n_points = static_cast<Index>(cells.size() * nq);
@@ -292,15 +294,18 @@ namespace detail {
 /// Gauss points of a cell face with outward area vectors: positions x_f and `w_f * dA/ds dt`
 /// (so that sum_f N(x_f) a_f approximates int N n dS), and the bilinear (linear) corner shape
 /// functions of the face at each point. The face corners are ordered counter-clockwise seen from
-/// outside (meld::face_corners), which makes the area vector point outwards.
+/// outside (ReferenceCell::face_corners), which makes the area vector point outwards. Written for the
+/// faces of tensor-product cells (lines in 2D, quadrilaterals in 3D).
 template <int Dim>
 struct FaceQuadrature {
+  static constexpr int corners = 1 << (Dim - 1);  ///< of a face of [-1, 1]^Dim
   std::vector<Vec<Dim>> x, area;
-  std::vector<std::array<double, corners_per_face<Dim>>> Nc;
+  std::vector<std::array<double, corners>> Nc;
 };
 
 template <int Dim>
-FaceQuadrature<Dim> face_quadrature(const Eigen::Matrix<double, Dim, corners_per_face<Dim>>& Xf, int order) {
+FaceQuadrature<Dim> face_quadrature(const Eigen::Matrix<double, Dim, FaceQuadrature<Dim>::corners>& Xf,
+                                    int order) {
   FaceQuadrature<Dim> fq;
   const auto g = gauss_legendre(order);
   if constexpr (Dim == 2) {
@@ -350,36 +355,26 @@ FaceQuadrature<Dim> face_quadrature(const Eigen::Matrix<double, Dim, corners_per
 /// A boundary point outside the convex hull of its support (a thin cell whose corners' supports do
 /// not reach across it) widens those supports (EfgZone::widen_to_reach); apply_vci then returns
 /// false without touching `table`, and the caller rebuilds the EFG points with the new supports.
-template <int Dim, ShapeFunctionFamily Family>
-bool apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
+template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell>
+bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
                const Family& family, int order, PointTable<Dim>& table, bool may_widen = true) {
+  static_assert(TensorProductCell<Cell>,
+                "apply_vci: the boundary quadrature of the VCI correction is written for the line / "
+                "quadrilateral faces of tensor-product cells (quad4, hex8)");
   bool widened = false;
   const Index nn = mesh.num_nodes();
   PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
   Eigen::VectorXd m = Eigen::VectorXd::Zero(nn);
   // Faces of EFG cells that are not shared with another EFG cell.
-  using Key = std::array<Index, corners_per_face<Dim>>;
-  std::vector<std::pair<Key, CellFace>> faces;
-  for (Index c = 0; c < mesh.num_cells(); ++c)
-    for (int f = 0; f < faces_per_cell<Dim>; ++f) {
-      Key k;
-      const auto fc = face_corners<Dim>(f);
-      for (int a = 0; a < corners_per_face<Dim>; ++a)
-        k[static_cast<std::size_t>(a)] =
-            mesh.cells[static_cast<std::size_t>(c)]
-                      [static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])];
-      std::sort(k.begin(), k.end());
-      faces.push_back({k, {c, f}});
-    }
-  std::sort(faces.begin(), faces.end(), [](const auto& x, const auto& y) { return x.first < y.first; });
+  const auto faces = sorted_cell_faces(mesh);
   Support<Dim> s;
   ShapeValues<Dim> v;
   // After refinement, a face of an EFG cell may lie against the finer (or coarser) faces of its
   // neighbour instead of matching one: not a boundary, although no face matches it. A probe just
   // outside its centre tells: it lands in another cell unless the face is on the zone's boundary.
-  const CellLocator<Dim> locator(mesh);
+  const CellLocator<Dim, Cell> locator(mesh);
   auto against_a_cell = [&](const CellFace& cf) {
-    const auto fc = face_corners<Dim>(cf.face);
+    const auto fc = Cell::face_corners(cf.face);
     const auto Xe = mesh.cell_coordinates(cf.cell);
     Vec<Dim> centre = Vec<Dim>::Zero();
     for (int a : fc) centre += Xe.col(a);
@@ -405,19 +400,14 @@ bool apply_vci(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, EfgZone<D
     i = j;
     if (n_efg != 1) continue;                        // interior of the EFG zone, or no EFG cell at all
     if (unmatched && against_a_cell(own)) continue;  // a non-conforming interior face
-    const auto fc = face_corners<Dim>(own.face);
-    Eigen::Matrix<double, Dim, corners_per_face<Dim>> Xf;
-    std::array<Index, corners_per_face<Dim>> ids;
-    for (int a = 0; a < corners_per_face<Dim>; ++a) {
-      ids[static_cast<std::size_t>(a)] =
-          mesh.cells[static_cast<std::size_t>(own.cell)]
-                    [static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])];
+    const auto ids = mesh.face_nodes(own);
+    Eigen::Matrix<double, Dim, Cell::Face::num_corners> Xf;
+    for (int a = 0; a < Cell::Face::num_corners; ++a)
       Xf.col(a) = mesh.nodes.col(ids[static_cast<std::size_t>(a)]);
-    }
     const auto fq = detail::face_quadrature<Dim>(Xf, order);
     for (std::size_t q = 0; q < fq.x.size(); ++q) {
       if (has_fe) {  // FE-EFG interface: the FE trace of the face's corner nodes
-        for (int a = 0; a < corners_per_face<Dim>; ++a)
+        for (int a = 0; a < Cell::Face::num_corners; ++a)
           b.col(ids[static_cast<std::size_t>(a)]) += fq.Nc[q][static_cast<std::size_t>(a)] * fq.area[q];
         continue;
       }

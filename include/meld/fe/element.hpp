@@ -1,29 +1,30 @@
 #pragma once
 /// @file
-/// Isoparametric quad4 / hex8 kinematics in the reference configuration: shape functions and
-/// their gradients with respect to the reference coordinates X, computed once per discretisation
-/// (total Lagrangian).
+/// Isoparametric kinematics of a cell in the reference configuration: shape functions and their
+/// gradients with respect to the reference coordinates X, computed once per discretisation
+/// (total Lagrangian). Any meld::ReferenceCell; quad4 / hex8 by default.
 
 #include <meld/core/types.hpp>
-#include <meld/mesh/reference_cell.hpp>
+#include <meld/fe/cells/default_cell.hpp>
+#include <meld/fe/reference_cell.hpp>
 
 #include <Eigen/LU>
 
 namespace meld {
 
-/// Corner coordinates of a cell, `Dim x 2^Dim`.
-template <int Dim>
-using CellCoordinates = Eigen::Matrix<double, Dim, corners_per_cell<Dim>>;
+/// Corner coordinates of a cell, `Dim x Cell::num_corners`.
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+using CellCoordinates = Eigen::Matrix<double, Dim, Cell::num_corners>;
 
 /// Shape functions of a cell at the reference point `xi`:
-/// `N` (2^Dim), `dN/dX` (`Dim x 2^Dim`, column a = grad_X N_a) and `det J = det(dX/dxi)`.
-/// Returns `det J`; the gradients are meaningful only when it is positive.
-template <int Dim>
-double cell_shape_gradients(const CellCoordinates<Dim>& Xe, const Vec<Dim>& xi,
-                            Eigen::Matrix<double, corners_per_cell<Dim>, 1>& N,
-                            Eigen::Matrix<double, Dim, corners_per_cell<Dim>>& dNdX) {
-  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dNdxi;
-  reference_shape<Dim>(xi, N, dNdxi);
+/// `N` (`num_corners`), `dN/dX` (`Dim x num_corners`, column a = grad_X N_a) and
+/// `det J = det(dX/dxi)`. Returns `det J`; the gradients are meaningful only when it is positive.
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+double cell_shape_gradients(const CellCoordinates<Dim, Cell>& Xe, const Vec<Dim>& xi, ShapeVector<Cell>& N,
+                            ShapeGradients<Cell>& dNdX) {
+  static_assert(Cell::dim == Dim, "cell_shape_gradients: the cell's dimension must be the mesh's");
+  ShapeGradients<Cell> dNdxi;
+  Cell::shape(xi, N, dNdxi);
   const Mat<Dim> J = Xe * dNdxi.transpose();  // J_ij = dX_i / dxi_j
   const double detJ = J.determinant();
   // grad_X N = J^{-T} grad_xi N
@@ -32,11 +33,11 @@ double cell_shape_gradients(const CellCoordinates<Dim>& Xe, const Vec<Dim>& xi,
 }
 
 /// Map a reference point of a cell to its reference-configuration position.
-template <int Dim>
-Vec<Dim> cell_map(const CellCoordinates<Dim>& Xe, const Vec<Dim>& xi) {
-  Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
-  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
-  reference_shape<Dim>(xi, N, dN);
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+Vec<Dim> cell_map(const CellCoordinates<Dim, Cell>& Xe, const Vec<Dim>& xi) {
+  ShapeVector<Cell> N;
+  ShapeGradients<Cell> dN;
+  Cell::shape(xi, N, dN);
   return Xe * N;
 }
 

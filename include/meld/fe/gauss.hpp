@@ -1,6 +1,7 @@
 #pragma once
 /// @file
-/// Gauss-Legendre rules on [-1, 1] and their tensor products on [-1, 1]^Dim.
+/// Quadrature rules on reference cells: Gauss-Legendre rules on [-1, 1] and their tensor products
+/// on [-1, 1]^Dim.
 
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
@@ -50,31 +51,39 @@ inline GaussRule1D gauss_legendre(int n) {
   return r;
 }
 
+/// A quadrature rule on a reference cell of dimension `Dim`: `sum_q weights[q] f(points[q])`
+/// approximates the integral of `f` over the cell (what a meld::ReferenceCell's `gauss` returns).
+template <int Dim>
+struct QuadratureRule {
+  std::vector<Vec<Dim>> points;
+  std::vector<double> weights;
+  int size() const { return static_cast<int>(points.size()); }
+};
+
 /// Tensor-product Gauss rule on [-1, 1]^Dim with `n` points per direction; points ordered with the
 /// first coordinate fastest.
 template <int Dim>
-struct TensorGauss {
-  std::vector<Vec<Dim>> points;
-  std::vector<double> weights;
+struct TensorGauss : QuadratureRule<Dim> {
   explicit TensorGauss(int n) {
+    auto& x = this->points;
+    auto& w_q = this->weights;
     const auto g = gauss_legendre(n);
     int total = 1;
     for (int k = 0; k < Dim; ++k) total *= n;
-    points.resize(static_cast<std::size_t>(total));
-    weights.resize(static_cast<std::size_t>(total));
+    x.resize(static_cast<std::size_t>(total));
+    w_q.resize(static_cast<std::size_t>(total));
     for (int q = 0; q < total; ++q) {
       int r = q;
       double w = 1.0;
       for (int k = 0; k < Dim; ++k) {
         const auto i = static_cast<std::size_t>(r % n);
-        points[static_cast<std::size_t>(q)][k] = g.points[i];
+        x[static_cast<std::size_t>(q)][k] = g.points[i];
         w *= g.weights[i];
         r /= n;
       }
-      weights[static_cast<std::size_t>(q)] = w;
+      w_q[static_cast<std::size_t>(q)] = w;
     }
   }
-  int size() const { return static_cast<int>(points.size()); }
 };
 
 }  // namespace meld

@@ -9,13 +9,15 @@
 /// meld-discretisation 1
 /// dim 3
 /// nodes <n>                      then n lines: x y [z]
-/// cells <m>                      then m lines: id zone level c0 .. c(2^dim - 1)   (zone: fe | efg)
+/// cells <m>                      then m lines: id zone level c0 .. c(k - 1)   (zone: fe | efg)
 /// node_set <name> <k>            then one line of k node indices
 /// face_set <name> <k>            then one line of k pairs: cell face
 /// cell_set <name> <k>            then one line of k cell indices
 /// end
 /// @endcode
-/// Coordinates are written with 17 significant digits, so a round trip is exact.
+/// with `k` the corners of the mesh's cell type (4 for quad4, 8 for hex8), which the file does not
+/// name: the reader is told it (`read_discretisation<Dim, Cell>`). Coordinates are written with 17
+/// significant digits, so a round trip is exact.
 
 #include <meld/core/error.hpp>
 #include <meld/io/atomic_file.hpp>
@@ -30,9 +32,9 @@
 namespace meld {
 
 /// A mesh with the zone (1: EFG background cell, 0: FE element) and refinement level of each cell.
-template <int Dim>
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
 struct Discretisation {
-  Mesh<Dim> mesh;
+  Mesh<Dim, Cell> mesh;
   std::vector<char> is_efg;
   std::vector<int> level;
 };
@@ -41,8 +43,8 @@ namespace io {
 
 /// Write `d` to `path` (temporary name, then rename). Raises meld::Error if a set name contains
 /// white space or the sizes disagree.
-template <int Dim>
-void write_discretisation(const std::filesystem::path& path, const Discretisation<Dim>& d) {
+template <int Dim, ReferenceCell Cell>
+void write_discretisation(const std::filesystem::path& path, const Discretisation<Dim, Cell>& d) {
   const auto& m = d.mesh;
   if (d.is_efg.size() != m.cells.size() || d.level.size() != m.cells.size())
     raise("write_discretisation: one zone flag and one level per cell expected");
@@ -91,11 +93,11 @@ void write_discretisation(const std::filesystem::path& path, const Discretisatio
 /// Read a discretisation written by write_discretisation. Raises meld::Error naming the file and
 /// line of the first problem (unknown record, wrong counts, numbers that do not parse, a
 /// dimension other than `Dim`), and validates the mesh (Mesh::validate).
-template <int Dim>
-Discretisation<Dim> read_discretisation(const std::filesystem::path& path) {
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+Discretisation<Dim, Cell> read_discretisation(const std::filesystem::path& path) {
   std::ifstream in(path);
   if (!in) raise("cannot open discretisation file '", path.string(), "'");
-  Discretisation<Dim> d;
+  Discretisation<Dim, Cell> d;
   auto& m = d.mesh;
   std::string line;
   long number = 0;
@@ -167,7 +169,7 @@ Discretisation<Dim> read_discretisation(const std::filesystem::path& path) {
       if (d.level[ue] < 0) fail("cell ", e, ": negative refinement level");
       d.is_efg[ue] = zone == "efg";
       for (auto& c : m.cells[ue])
-        if (!(r >> c)) fail("cell ", e, ": expected ", corners_per_cell<Dim>, " corner node indices");
+        if (!(r >> c)) fail("cell ", e, ": expected ", Cell::num_corners, " corner node indices");
       expect_end(r);
     }
   }
@@ -187,7 +189,7 @@ Discretisation<Dim> read_discretisation(const std::filesystem::path& path) {
       faces.resize(static_cast<std::size_t>(k));
       for (auto& f : faces)
         if (!(r >> f.cell >> f.face) || f.cell < 0 || f.cell >= m.num_cells() || f.face < 0 ||
-            f.face >= faces_per_cell<Dim>)
+            f.face >= Cell::num_faces)
           fail("face set '", name, "': expected ", k, " valid 'cell face' pairs");
     } else {
       auto& ids = key == "node_set" ? m.node_sets[name] : m.cell_sets[name];

@@ -1,6 +1,7 @@
 #pragma once
 /// @file
-/// Pictures of a hexahedral mesh as SVG, without ParaView: the faces that bound the body, seen in an
+/// Pictures of a 3D mesh (hex8 by default; any meld::ReferenceCell) as SVG, without ParaView: the
+/// faces that bound the body, seen in an
 /// orthographic view, each filled with the colour of a cell value (a continuous field such as the
 /// effective plastic strain, or categories such as FE / EFG level), lit by a head light and outlined
 /// so that the discretisation shows. Hidden faces are removed by back-face culling and drawn far to
@@ -40,26 +41,25 @@ struct SvgColours {
   double max = std::numeric_limits<double>::quiet_NaN();
 };
 
-/// One quadrilateral to draw: four node indices (counter-clockwise seen from outside) and its value.
+/// One planar polygon to draw (a cell face): its node indices, counter-clockwise seen from outside,
+/// and its value.
 struct SvgFace {
-  std::array<Index, 4> nodes{};
+  std::vector<Index> nodes{};
   double value = 0.0;
 };
 
-/// The boundary faces of a hexahedral mesh that bound the body. meld::boundary_faces also returns,
-/// at a hanging interface, the coarse face and the four faces of the refined cells on it, whose
-/// corners do not match: both lie inside the body. The coarse one is recognised by the node at its
-/// centroid (the centre node of the refined side), the fine ones by having that node as a corner.
-inline std::vector<CellFace> outer_faces(const Mesh<3>& mesh) {
+/// The boundary faces of a 3D mesh that bound the body. meld::boundary_faces also returns, at a
+/// hanging interface of a refined hexahedral mesh, the coarse face and the four faces of the refined
+/// cells on it, whose corners do not match: both lie inside the body. The coarse one is recognised
+/// by the node at its centroid (the centre node of the refined side), the fine ones by having that
+/// node as a corner. A conforming mesh has no such faces.
+template <ReferenceCell Cell>
+std::vector<CellFace> outer_faces(const Mesh<3, Cell>& mesh) {
   const std::vector<CellFace> all = boundary_faces(mesh);
-  auto corner = [&](const CellFace& cf, int a) {
-    return mesh.cells[static_cast<std::size_t>(cf.cell)]
-                     [static_cast<std::size_t>(face_corners<3>(cf.face)[static_cast<std::size_t>(a)])];
-  };
   // Nodes on the boundary faces, sorted by x, to find a node at a face centroid.
   std::vector<Index> nodes;
   for (const auto& cf : all)
-    for (int a = 0; a < 4; ++a) nodes.push_back(corner(cf, a));
+    for (Index I : mesh.face_nodes(cf)) nodes.push_back(I);
   std::sort(nodes.begin(), nodes.end());
   nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
   std::sort(nodes.begin(), nodes.end(),
@@ -70,7 +70,7 @@ inline std::vector<CellFace> outer_faces(const Mesh<3>& mesh) {
   std::vector<char> centre(static_cast<std::size_t>(mesh.num_nodes()), 0);
   std::vector<char> inside(all.size(), 0);
   for (std::size_t f = 0; f < all.size(); ++f) {
-    const Vec<3> c = face_centroid<3>(mesh, all[f]);
+    const Vec<3> c = face_centroid(mesh, all[f]);
     auto it = std::lower_bound(nodes.begin(), nodes.end(), c[0] - tol,
                                [&](Index n, double x) { return mesh.nodes(0, n) < x; });
     for (; it != nodes.end() && mesh.nodes(0, *it) <= c[0] + tol; ++it)
@@ -82,7 +82,7 @@ inline std::vector<CellFace> outer_faces(const Mesh<3>& mesh) {
   std::vector<CellFace> out;
   for (std::size_t f = 0; f < all.size(); ++f) {
     bool keep = !inside[f];
-    for (int a = 0; a < 4 && keep; ++a) keep = !centre[static_cast<std::size_t>(corner(all[f], a))];
+    for (Index I : mesh.face_nodes(all[f])) keep = keep && !centre[static_cast<std::size_t>(I)];
     if (keep) out.push_back(all[f]);
   }
   return out;
@@ -141,10 +141,13 @@ inline void write_faces_svg(const std::filesystem::path& path, const std::string
     const auto& n = faces[f].nodes;
     for (Index I : n)
       if (I < 0 || I >= x.cols()) raise("write_faces_svg: face ", f, " refers to node ", I, " of ", x.cols());
+    if (n.size() < 3) raise("write_faces_svg: face ", f, " has ", n.size(), " nodes (a polygon needs 3)");
+    // Newell's normal of the polygon (twice its area vector) and the mean of its corners.
     Eigen::Vector3d normal = Eigen::Vector3d::Zero(), c = Eigen::Vector3d::Zero();
-    for (int a = 0; a < 4; ++a) {
-      normal += x.col(n[static_cast<std::size_t>(a)]).cross(x.col(n[static_cast<std::size_t>((a + 1) % 4)]));
-      c += 0.25 * x.col(n[static_cast<std::size_t>(a)]);
+    const double share = 1.0 / static_cast<double>(n.size());
+    for (std::size_t a = 0; a < n.size(); ++a) {
+      normal += x.col(n[a]).cross(x.col(n[(a + 1) % n.size()]));
+      c += share * x.col(n[a]);
     }
     for (Index I : n) {
       const Eigen::Vector3d p = x.col(I);
@@ -218,17 +221,15 @@ inline void write_faces_svg(const std::filesystem::path& path, const std::string
 }
 
 /// The outer faces of `mesh` (outer_faces) as SvgFaces, each with the value of its cell.
-inline std::vector<SvgFace> cell_faces(const Mesh<3>& mesh, const std::vector<double>& cell_values) {
+template <ReferenceCell Cell>
+std::vector<SvgFace> cell_faces(const Mesh<3, Cell>& mesh, const std::vector<double>& cell_values) {
   if (static_cast<Index>(cell_values.size()) != mesh.num_cells())
     raise("cell_faces: ", cell_values.size(), " cell values for ", mesh.num_cells(), " cells");
   std::vector<SvgFace> out;
   for (const auto& cf : outer_faces(mesh)) {
     SvgFace f;
-    const auto fc = face_corners<3>(cf.face);
-    for (int a = 0; a < 4; ++a)
-      f.nodes[static_cast<std::size_t>(a)] =
-          mesh.cells[static_cast<std::size_t>(cf.cell)]
-                    [static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])];
+    const auto ids = mesh.face_nodes(cf);
+    f.nodes.assign(ids.begin(), ids.end());
     f.value = cell_values[static_cast<std::size_t>(cf.cell)];
     out.push_back(f);
   }

@@ -1,12 +1,14 @@
 #pragma once
 /// @file
-/// VTK XML unstructured-grid output (.vtu, ASCII) of quad / hex cells with point and cell data,
+/// VTK XML unstructured-grid output (.vtu, ASCII) of the cells of a mesh (any meld::ReferenceCell,
+/// written with its VTK cell type) with point and cell data,
 /// and the ParaView collection index (.pvd) of a time series. Files are written atomically.
 
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
+#include <meld/fe/cells/default_cell.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/io/atomic_file.hpp>
-#include <meld/mesh/reference_cell.hpp>
 
 #include <filesystem>
 #include <string>
@@ -20,10 +22,11 @@ struct VtuField {
   Eigen::MatrixXd values;
 };
 
-/// Write cells (corner ids, VTK order) over points `X` (`Dim x n`, written as 3D) to `path`.
-template <int Dim>
+/// Write cells of type `Cell` (corner ids, VTK order) over points `X` (`Dim x n`, written as 3D)
+/// to `path`.
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
 void write_vtu(const std::filesystem::path& path, const PointMatrix<Dim>& X,
-               const std::vector<CellNodes<Dim>>& cells, const std::vector<VtuField>& point_data,
+               const std::vector<CornerNodes<Cell>>& cells, const std::vector<VtuField>& point_data,
                const std::vector<VtuField>& cell_data) {
   const auto n = X.cols();
   const auto nc = static_cast<Eigen::Index>(cells.size());
@@ -64,9 +67,9 @@ void write_vtu(const std::filesystem::path& path, const PointMatrix<Dim>& X,
     os << '\n';
   }
   os << "</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n";
-  for (Eigen::Index e = 0; e < nc; ++e) os << (e + 1) * corners_per_cell<Dim> << '\n';
+  for (Eigen::Index e = 0; e < nc; ++e) os << (e + 1) * Cell::num_corners << '\n';
   os << "</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n";
-  for (Eigen::Index e = 0; e < nc; ++e) os << (Dim == 3 ? 12 : 9) << '\n';
+  for (Eigen::Index e = 0; e < nc; ++e) os << Cell::vtk_type << '\n';
   os << "</DataArray>\n</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
   out.commit();
 }

@@ -1,6 +1,8 @@
 #pragma once
 /// @file
-/// Reader for Gmsh MSH 4.1 ASCII meshes of hexahedra (3D) or quadrangles (2D).
+/// Reader for Gmsh MSH 4.1 ASCII meshes of one cell type (a meld::ReferenceCell: hexahedra in 3D
+/// and quadrangles in 2D by default), read by the cell's Gmsh element type; boundary elements are
+/// of the type of the cell's faces. Gmsh's node order of the linear cells is VTK's, meld's.
 ///
 /// Physical groups become named sets: every group gives a node set (the nodes of its elements);
 /// a group of boundary dimension (Dim - 1) also gives a face set, its elements matched to cell
@@ -9,6 +11,7 @@
 
 #include <meld/core/error.hpp>
 #include <meld/mesh/mesh.hpp>
+#include <meld/mesh/topology.hpp>
 
 #include <algorithm>
 #include <charconv>
@@ -157,16 +160,19 @@ inline const char* gmsh_type_name(int type) {
 
 }  // namespace detail
 
-/// Read a Gmsh 4.1 ASCII file into a Mesh<Dim> and validate it (meld::Mesh::validate).
-template <int Dim>
-Mesh<Dim> read_gmsh(const std::filesystem::path& path) {
+/// Read a Gmsh 4.1 ASCII file into a `Mesh<Dim, Cell>` and validate it (meld::Mesh::validate).
+/// Elements of dimension Dim must be of type `Cell::gmsh_type`; boundary elements in physical
+/// groups of dimension Dim - 1 of type `Cell::Face::gmsh_type`.
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) raise("cannot open Gmsh file '", path.string(), "'");
   std::stringstream buf;
   buf << in.rdbuf();
   detail::GmshLexer lex(buf.str(), path.string());
 
-  const int cell_type = Dim == 3 ? 5 : 3, face_type = Dim == 3 ? 3 : 1;
+  constexpr int cell_type = Cell::gmsh_type, face_type = Cell::Face::gmsh_type;
+  const char* const cell_noun = detail::gmsh_type_name(cell_type);
   std::map<std::pair<int, int>, std::string> physical_names;         // (dim, tag) -> name
   std::map<std::pair<int, int>, std::vector<int>> entity_physicals;  // (dim, entity) -> tags
   std::unordered_map<long long, Index> node_index;                   // Gmsh tag -> index
@@ -283,8 +289,8 @@ Mesh<Dim> read_gmsh(const std::filesystem::path& path) {
             id = f->second;
           }
           if (d == Dim && type != cell_type)
-            lex.fail("element ", el.tag, " is a ", detail::gmsh_type_name(type), "; meld reads ",
-                     Dim == 3 ? "8-node hexahedra" : "4-node quadrangles", " only");
+            lex.fail("element ", el.tag, " is a ", detail::gmsh_type_name(type), "; this mesh reads ",
+                     Cell::name, " cells (Gmsh ", cell_noun, ", type ", cell_type, ") only");
           elements.push_back(std::move(el));
         }
       }
@@ -299,7 +305,7 @@ Mesh<Dim> read_gmsh(const std::filesystem::path& path) {
   if (!have_format) raise(path.string(), ": not a Gmsh file (no $MeshFormat section)");
   if (!have_nodes || !have_elements) raise(path.string(), ": no $Nodes or $Elements section");
 
-  Mesh<Dim> mesh;
+  Mesh<Dim, Cell> mesh;
   const auto n_nodes = static_cast<Index>(coords.size() / Dim);
   mesh.nodes = Eigen::Map<const PointMatrix<Dim>>(coords.data(), Dim, n_nodes);
   auto group_name = [&](int d, int tag) {
@@ -310,7 +316,10 @@ Mesh<Dim> read_gmsh(const std::filesystem::path& path) {
   std::vector<int> cell_lines;
   for (const auto& el : elements)
     if (el.dim == Dim) {
-      CellNodes<Dim> c;
+      CornerNodes<Cell> c;
+      if (el.nodes.size() != c.size())
+        raise(path.string(), ":", el.line, ": element ", el.tag, " has ", el.nodes.size(), " nodes, a ",
+              Cell::name, " cell has ", c.size());
       std::copy(el.nodes.begin(), el.nodes.end(), c.begin());
       for (int p : el.physicals) mesh.cell_sets[group_name(Dim, p)].push_back(mesh.num_cells());
       mesh.cells.push_back(c);
@@ -318,20 +327,17 @@ Mesh<Dim> read_gmsh(const std::filesystem::path& path) {
       cell_lines.push_back(el.line);
     }
   if (mesh.cells.empty())
-    raise(path.string(), ": no ", Dim == 3 ? "hexahedra" : "quadrangles", " found (is this a ", Dim,
-          "D mesh?)");
+    raise(path.string(), ": no ", Cell::name, " cells (Gmsh ", cell_noun, ", type ", cell_type,
+          ") found (is this a ", Dim, "D mesh?)");
 
-  using FaceKey = std::array<Index, corners_per_face<Dim>>;
-  std::map<FaceKey, CellFace> faces;
-  for (Index e = 0; e < mesh.num_cells(); ++e)
-    for (int f = 0; f < faces_per_cell<Dim>; ++f) {
-      FaceKey k;
-      const auto fc = face_corners<Dim>(f);
-      for (int a = 0; a < corners_per_face<Dim>; ++a)
-        k[a] = mesh.cells[static_cast<std::size_t>(e)][static_cast<std::size_t>(fc[a])];
-      std::sort(k.begin(), k.end());
-      faces.emplace(k, CellFace{e, f});
-    }
+  // A boundary element is the face of the lowest cell that has its nodes.
+  const auto faces = sorted_cell_faces(mesh);
+  auto face_of = [&](const FaceKey<Cell>& k) {
+    const auto f =
+        std::lower_bound(faces.begin(), faces.end(), k,
+                         [](const auto& entry, const FaceKey<Cell>& key) { return entry.first < key; });
+    return f != faces.end() && f->first == k ? f->second : CellFace{-1, -1};
+  };
   std::map<std::string, std::vector<Index>> node_sets;
   for (const auto& el : elements) {
     for (int p : el.physicals) {
@@ -341,16 +347,15 @@ Mesh<Dim> read_gmsh(const std::filesystem::path& path) {
     if (el.dim != Dim - 1 || el.physicals.empty()) continue;
     if (el.type != face_type)
       raise(path.string(), ":", el.line, ": boundary element ", el.tag, " is a ",
-            detail::gmsh_type_name(el.type), "; face sets need ", Dim == 3 ? "quadrangles" : "lines");
-    FaceKey k;
+            detail::gmsh_type_name(el.type), "; face sets need ", detail::gmsh_type_name(face_type), "s");
+    FaceKey<Cell> k;
     std::copy(el.nodes.begin(), el.nodes.end(), k.begin());
     std::sort(k.begin(), k.end());
-    const auto f = faces.find(k);
-    if (f == faces.end())
+    const CellFace f = face_of(k);
+    if (f.cell < 0)
       raise(path.string(), ":", el.line, ": boundary element ", el.tag, " (physical group '",
-            group_name(el.dim, el.physicals.front()), "') is not a face of any ",
-            Dim == 3 ? "hexahedron" : "quadrangle");
-    for (int p : el.physicals) mesh.face_sets[group_name(el.dim, p)].push_back(f->second);
+            group_name(el.dim, el.physicals.front()), "') is not a face of any ", cell_noun);
+    for (int p : el.physicals) mesh.face_sets[group_name(el.dim, p)].push_back(f);
   }
   for (auto& [name, ids] : node_sets) {
     std::sort(ids.begin(), ids.end());

@@ -1,16 +1,19 @@
 #pragma once
 /// @file
-/// Hexahedral (3D) and quadrilateral (2D) meshes with named node, face and cell sets, and their
-/// validation.
+/// Meshes of one cell type (a meld::ReferenceCell: hex8 in 3D and quad4 in 2D by default) with named
+/// node, face and cell sets, and their validation.
 
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
+#include <meld/fe/cells/default_cell.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/geometry/kdtree.hpp>
 #include <meld/mesh/reference_cell.hpp>
 
 #include <Eigen/LU>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <map>
 #include <string>
@@ -18,7 +21,7 @@
 
 namespace meld {
 
-/// One face of one cell: the cell index and the local face number (see meld::face_corners).
+/// One face of one cell: the cell index and the local face number (see ReferenceCell::face_corners).
 struct CellFace {
   Index cell;
   int face;
@@ -26,18 +29,25 @@ struct CellFace {
   friend auto operator<=>(const CellFace&, const CellFace&) = default;
 };
 
-/// A mesh of 2^Dim-node cells (quad4 in 2D, hex8 in 3D).
+/// A mesh of cells of type `Cell` (quad4 in 2D, hex8 in 3D unless named).
 ///
-/// `nodes` is `Dim x n_nodes`; `cells[e]` lists the corner node ids of cell `e` in VTK order.
+/// `nodes` is `Dim x n_nodes`; `cells[e]` lists the corner node ids of cell `e` in the cell's
+/// corner order (VTK order).
 /// `cell_ids[e]` is the id a user knows the cell by (the Gmsh element tag when read from a file,
 /// otherwise `e`), used in every error message. Named sets: node sets (sorted, unique node ids),
 /// face sets (boundary faces) and cell sets (e.g. Gmsh physical volumes).
-template <int Dim>
+/// @tparam Dim 2 or 3
+/// @tparam Cell a meld::ReferenceCell of dimension Dim
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
 struct Mesh {
   static_assert(is_supported_dim<Dim>, "meld::Mesh: Dim must be 2 or 3");
+  static_assert(Cell::dim == Dim, "meld::Mesh: the cell type's dimension must be the mesh's");
+
+  /// The element type of every cell.
+  using CellType = Cell;
 
   PointMatrix<Dim> nodes;
-  std::vector<CellNodes<Dim>> cells;
+  std::vector<CornerNodes<Cell>> cells;
   std::vector<Index> cell_ids;
   std::map<std::string, std::vector<Index>> node_sets;
   std::map<std::string, std::vector<CellFace>> face_sets;
@@ -48,14 +58,23 @@ struct Mesh {
   /// The id of cell `e` as the user knows it.
   Index cell_id(Index e) const { return cell_ids.empty() ? e : cell_ids[static_cast<std::size_t>(e)]; }
 
-  /// Positions of the corners of cell `e`, `Dim x 2^Dim`.
-  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> cell_coordinates(Index e) const {
-    Eigen::Matrix<double, Dim, corners_per_cell<Dim>> Xe;
+  /// Positions of the corners of cell `e`, `Dim x Cell::num_corners`.
+  Eigen::Matrix<double, Dim, Cell::num_corners> cell_coordinates(Index e) const {
+    Eigen::Matrix<double, Dim, Cell::num_corners> Xe;
     const auto& c = cells[static_cast<std::size_t>(e)];
-    for (int a = 0; a < corners_per_cell<Dim>; ++a) Xe.col(a) = nodes.col(c[static_cast<std::size_t>(a)]);
+    for (int a = 0; a < Cell::num_corners; ++a) Xe.col(a) = nodes.col(c[static_cast<std::size_t>(a)]);
     return Xe;
   }
+  /// The mean of the corners of cell `e`.
   Vec<Dim> centroid(Index e) const { return cell_coordinates(e).rowwise().mean(); }
+  /// Node ids of face `cf`'s corners, in the face's outward order (Cell::face_corners).
+  std::array<Index, Cell::Face::num_corners> face_nodes(const CellFace& cf) const {
+    std::array<Index, Cell::Face::num_corners> ids;
+    const auto fc = Cell::face_corners(cf.face);
+    for (std::size_t a = 0; a < ids.size(); ++a)
+      ids[a] = cells[static_cast<std::size_t>(cf.cell)][static_cast<std::size_t>(fc[a])];
+    return ids;
+  }
 
   /// Node set by name; raises meld::Error listing the known names if there is none.
   const std::vector<Index>& node_set(const std::string& name) const {
@@ -73,8 +92,7 @@ struct Mesh {
   std::vector<Index> face_set_nodes(const std::string& name) const {
     std::vector<Index> out;
     for (const auto& cf : face_set(name))
-      for (int c : face_corners<Dim>(cf.face))
-        out.push_back(cells[static_cast<std::size_t>(cf.cell)][static_cast<std::size_t>(c)]);
+      for (Index I : face_nodes(cf)) out.push_back(I);
     std::sort(out.begin(), out.end());
     out.erase(std::unique(out.begin(), out.end()), out.end());
     return out;
@@ -99,17 +117,17 @@ struct Mesh {
 };
 
 /// Jacobian determinant of the isoparametric map of a cell at reference point `xi`.
-template <int Dim>
-double jacobian_determinant(const Eigen::Matrix<double, Dim, corners_per_cell<Dim>>& Xe, const Vec<Dim>& xi) {
-  Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
-  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
-  reference_shape<Dim>(xi, N, dN);
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+double jacobian_determinant(const Eigen::Matrix<double, Dim, Cell::num_corners>& Xe, const Vec<Dim>& xi) {
+  ShapeVector<Cell> N;
+  ShapeGradients<Cell> dN;
+  Cell::shape(xi, N, dN);
   const Mat<Dim> J = Xe * dN.transpose();  // J_ij = dX_i / dxi_j
   return J.determinant();
 }
 
-template <int Dim>
-void Mesh<Dim>::validate(double coincidence_tolerance) const {
+template <int Dim, ReferenceCell Cell>
+void Mesh<Dim, Cell>::validate(double coincidence_tolerance) const {
   const Index n = num_nodes();
   if (!cell_ids.empty() && cell_ids.size() != cells.size())
     raise("mesh: ", cell_ids.size(), " cell ids for ", cells.size(), " cells");
@@ -120,7 +138,7 @@ void Mesh<Dim>::validate(double coincidence_tolerance) const {
   // Connectivity: ids in range, corners distinct.
   for (Index e = 0; e < num_cells(); ++e) {
     const auto& c = cells[static_cast<std::size_t>(e)];
-    for (int a = 0; a < corners_per_cell<Dim>; ++a) {
+    for (int a = 0; a < Cell::num_corners; ++a) {
       if (c[a] < 0 || c[a] >= n)
         raise("element ", cell_id(e), ": corner ", a, " refers to node ", c[a],
               ", but the mesh has nodes 0..", n - 1);
@@ -131,7 +149,7 @@ void Mesh<Dim>::validate(double coincidence_tolerance) const {
   }
   // Duplicated cells: the same set of corners twice.
   {
-    std::vector<std::pair<CellNodes<Dim>, Index>> keys;
+    std::vector<std::pair<CornerNodes<Cell>, Index>> keys;
     keys.reserve(cells.size());
     for (Index e = 0; e < num_cells(); ++e) {
       auto k = cells[static_cast<std::size_t>(e)];
@@ -145,13 +163,14 @@ void Mesh<Dim>::validate(double coincidence_tolerance) const {
               " are duplicates (same nodes)");
   }
   // Geometry: det J > 0 at every corner and the centre, relative to the cell's size.
+  const Vec<Dim> centre = reference_centre<Cell>();
   for (Index e = 0; e < num_cells(); ++e) {
     const auto Xe = cell_coordinates(e);
     double size = 0.0;
-    for (int a = 1; a < corners_per_cell<Dim>; ++a) size = std::max(size, (Xe.col(a) - Xe.col(0)).norm());
+    for (int a = 1; a < Cell::num_corners; ++a) size = std::max(size, (Xe.col(a) - Xe.col(0)).norm());
     const double ref = std::pow(size / 2.0, Dim);  // det J of a cube of that size
     auto check = [&](const Vec<Dim>& xi, const char* where, int corner) {
-      const double detJ = jacobian_determinant<Dim>(Xe, xi);
+      const double detJ = jacobian_determinant<Dim, Cell>(Xe, xi);
       if (!(detJ > 1e-10 * ref)) {
         const bool inverted = detJ < -1e-10 * ref;
         if (corner >= 0)
@@ -161,13 +180,8 @@ void Mesh<Dim>::validate(double coincidence_tolerance) const {
               " at its ", where, " (expected > 0)");
       }
     };
-    check(Vec<Dim>::Zero(), "centre", -1);
-    for (int a = 0; a < corners_per_cell<Dim>; ++a) {
-      const auto s = reference_corner<Dim>(a);
-      Vec<Dim> xi;
-      for (int k = 0; k < Dim; ++k) xi[k] = s[k];
-      check(xi, "corner", a);
-    }
+    check(centre, "centre", -1);
+    for (int a = 0; a < Cell::num_corners; ++a) check(reference_point<Cell>(a), "corner", a);
   }
   // Coincident nodes.
   {
@@ -189,7 +203,7 @@ void Mesh<Dim>::validate(double coincidence_tolerance) const {
         raise("node set '", name, "' refers to node ", i, ", but the mesh has ", n, " nodes");
   for (const auto& [name, set] : face_sets)
     for (const auto& cf : set)
-      if (cf.cell < 0 || cf.cell >= num_cells() || cf.face < 0 || cf.face >= faces_per_cell<Dim>)
+      if (cf.cell < 0 || cf.cell >= num_cells() || cf.face < 0 || cf.face >= Cell::num_faces)
         raise("face set '", name, "' refers to face ", cf.face, " of element ", cf.cell,
               ", which does not exist");
   for (const auto& [name, set] : cell_sets)
