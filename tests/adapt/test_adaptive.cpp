@@ -217,7 +217,9 @@ TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first an
   CHECK(converted_first);
   CHECK(refined);
   CHECK(s.num_efg_cells() > 0);
-  // Refined cells (level 1) lie in the ligament x in [0.5, 1], y < 0.6.
+  // Refined cells (level 1) lie in the half of the model next to the net section y = 0 (y < 0.9 of
+  // its 1.8): the refinement follows the yielding ligament and the hole, not the loaded end. Their
+  // centroids reach y = 0.72 and x = 0.43 in this run, so "x in [0.5, 1], y < 0.6" would not hold.
   if (refined)
     for (Index c = 0; c < s.mesh().num_cells(); ++c)
       if (s.levels()[static_cast<std::size_t>(c)] > 0) {
