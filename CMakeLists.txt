@@ -50,26 +50,26 @@ if(MELD_ENABLE_OPENMP)
   endif()
 endif()
 
-# Optional: SuiteSparse CHOLMOD behind meld::Cholmod; silently off when it is not installed.
-set(MELD_WITH_CHOLMOD OFF)
-if(MELD_ENABLE_CHOLMOD)
-  include(meldFindCholmod)
-  if(MELD_CHOLMOD_FOUND)
-    set(MELD_WITH_CHOLMOD ON)
-    target_link_libraries(meld INTERFACE meld::cholmod)
-    target_compile_definitions(meld INTERFACE MELD_HAVE_CHOLMOD=1)
+# Optional backends of the linear-solver policies, one CMake component each (cmake/meldFindSuiteSparse.cmake):
+# meld::cholmod and meld::umfpack carry SuiteSparse and MELD_HAVE_CHOLMOD / MELD_HAVE_UMFPACK; meld::meld
+# does not. Silently off when not found. MELD_BACKEND_TARGETS lists those found, for meld's own tests,
+# examples and benchmarks; MELD_OPTIONAL_COMPONENTS those the installed config offers (it finds them
+# again on the consumer's machine).
+include(meldFindSuiteSparse)
+set(MELD_BACKEND_TARGETS)
+set(MELD_OPTIONAL_COMPONENTS)
+foreach(component IN LISTS MELD_SUITESPARSE_COMPONENTS)
+  string(TOUPPER ${component} COMPONENT)
+  set(MELD_WITH_${COMPONENT} OFF)
+  if(MELD_ENABLE_${COMPONENT})
+    list(APPEND MELD_OPTIONAL_COMPONENTS ${component})
+    meld_add_suitesparse_component(${component})
+    if(TARGET meld::${component})
+      set(MELD_WITH_${COMPONENT} ON)
+      list(APPEND MELD_BACKEND_TARGETS meld::${component})
+    endif()
   endif()
-endif()
-# Optional: SuiteSparse UMFPACK behind meld::Umfpack (the examples' default LU when present).
-set(MELD_WITH_UMFPACK OFF)
-if(MELD_ENABLE_UMFPACK)
-  include(meldFindUmfpack)
-  if(MELD_UMFPACK_FOUND)
-    set(MELD_WITH_UMFPACK ON)
-    target_link_libraries(meld INTERFACE meld::umfpack)
-    target_compile_definitions(meld INTERFACE MELD_HAVE_UMFPACK=1)
-  endif()
-endif()
+endforeach()
 message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}, UMFPACK ${MELD_WITH_UMFPACK}")
 
 # --- private development target: warnings and sanitizers for our own binaries ----------------------
@@ -98,8 +98,7 @@ install(FILES
   ${CMAKE_CURRENT_BINARY_DIR}/meldConfig.cmake
   ${CMAKE_CURRENT_BINARY_DIR}/meldConfigVersion.cmake
   cmake/meldFindNanoflann.cmake
-  cmake/meldFindCholmod.cmake
-  cmake/meldFindUmfpack.cmake
+  cmake/meldFindSuiteSparse.cmake
   DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
 
 # --- tests, examples, benchmarks ------------------------------------------------------------------

@@ -9,7 +9,9 @@ foreach(src ${sources})
   endif()
   string(REPLACE "bench_" "meld_bench_" target ${name})
   add_executable(${target} ${src})
-  target_link_libraries(${target} PRIVATE meld_dev benchmark::benchmark benchmark::benchmark_main)
+  # With the optional SuiteSparse backends found (meld::cholmod, meld::umfpack).
+  target_link_libraries(${target} PRIVATE meld_dev ${MELD_BACKEND_TARGETS} benchmark::benchmark
+                                          benchmark::benchmark_main)
   if(name STREQUAL "bench_examples")
     target_link_libraries(${target} PRIVATE meld_example_driver)
   endif()

@@ -13,7 +13,8 @@ function(meld_add_test_folder folder)
   endif()
   set(target meld_test_${folder})
   add_executable(${target} ${sources} $<TARGET_OBJECTS:meld_test_main>)
-  target_link_libraries(${target} PRIVATE meld_dev doctest::doctest)
+  # The optional backends found (meld::cholmod, meld::umfpack), as a user links them.
+  target_link_libraries(${target} PRIVATE meld_dev doctest::doctest ${MELD_BACKEND_TARGETS})
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${target} PRIVATE MELD_ENABLE_ASSERTS=1)
   doctest_discover_tests(${target} TEST_PREFIX "${folder}: " PROPERTIES LABELS ${folder})
@@ -25,4 +26,8 @@ endforeach()
 
 add_subdirectory(failtest)
 add_subdirectory(headers)
+# The optional headers (solve/cholmod.hpp, solve/umfpack.hpp) compile on their own with their backends.
+if(TARGET meld_header_check)
+  target_link_libraries(meld_header_check PRIVATE ${MELD_BACKEND_TARGETS})
+endif()
 add_subdirectory(consumer)

@@ -1,2 +1,2 @@
 add_executable(footing_vertical_cut main.cpp)
-target_link_libraries(footing_vertical_cut PRIVATE meld_example_driver)
+target_link_libraries(footing_vertical_cut PRIVATE meld_example_driver ${MELD_BACKEND_TARGETS})

@@ -10,6 +10,9 @@
 
 #include <doctest/doctest.h>
 
+#include <utility>
+#include <vector>
+
 namespace {
 
 // The tangent of the plate (level 0, no F-bar, the example's boundary conditions) at the converged
@@ -131,3 +134,141 @@ TEST_CASE("an indefinite tangent: LDL^T solves it and counts the negative pivots
   }
 #endif
 }
+
+namespace {
+
+// The 5-point Laplacian of an n x n grid (Dirichlet boundary): symmetric positive definite, and
+// its incomplete Cholesky factor is not exact, so CG needs several iterations.
+Eigen::SparseMatrix<double> grid_laplacian(int n) {
+  std::vector<Eigen::Triplet<double>> t;
+  const auto id = [n](int i, int j) { return i * n + j; };
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      t.emplace_back(id(i, j), id(i, j), 4.0);
+      for (const auto& [di, dj] : {std::pair{1, 0}, std::pair{0, 1}}) {
+        if (i + di == n || j + dj == n) continue;
+        t.emplace_back(id(i, j), id(i + di, j + dj), -1.0);
+        t.emplace_back(id(i + di, j + dj), id(i, j), -1.0);
+      }
+    }
+  Eigen::SparseMatrix<double> K(n * n, n * n);
+  K.setFromTriplets(t.begin(), t.end());
+  return K;
+}
+
+// A copy (constructed or assigned) of a factorised solver has no factorisation: it refuses to
+// solve until it has factorised, then solves as the original does; the original is unchanged.
+template <class Solver>
+void check_copies(const Eigen::SparseMatrix<double>& K, Solver s = Solver{}) {
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(K.rows(), 1.0, 2.0);
+  Eigen::VectorXd x, y;
+  REQUIRE(s.factorize(K) == meld::SolverStatus::ok);
+  REQUIRE(s.solve(b, x) == meld::SolverStatus::ok);
+  Solver copy(s);
+  CHECK(copy.solve(b, y) == meld::SolverStatus::invalid);
+  Solver assigned;
+  REQUIRE(assigned.factorize(2.0 * K) == meld::SolverStatus::ok);
+  assigned = s;
+  CHECK(assigned.solve(b, y) == meld::SolverStatus::invalid);
+  for (Solver* c : {&copy, &assigned}) {
+    REQUIRE(c->factorize(K) == meld::SolverStatus::ok);
+    REQUIRE(c->solve(b, y) == meld::SolverStatus::ok);
+    CHECK((y - x).norm() <= 1e-9 * x.norm());
+  }
+  REQUIRE(s.solve(b, y) == meld::SolverStatus::ok);
+  CHECK((y - x).norm() == 0.0);
+  // A wrong size is refused, not solved.
+  CHECK(s.solve(Eigen::VectorXd::Ones(K.rows() + 1), y) == meld::SolverStatus::invalid);
+}
+
+}  // namespace
+
+TEST_CASE("a copy of a solver has the same Params and no factorisation") {
+  const Eigen::SparseMatrix<double> K = grid_laplacian(12);
+  check_copies<meld::SimplicialLDLT>(K);
+  check_copies<meld::SparseLU>(K);
+  check_copies<meld::ConjugateGradient>(K);
+#if defined(MELD_HAVE_CHOLMOD)
+  check_copies<meld::Cholmod>(K);
+#endif
+#if defined(MELD_HAVE_UMFPACK)
+  check_copies<meld::Umfpack>(K);
+  {
+    const meld::Umfpack u({.symmetric_strategy = false, .refinement_steps = 3});
+    const meld::Umfpack c(u);
+    meld::Umfpack a;
+    a = u;
+    for (const meld::Umfpack* s : {&c, static_cast<const meld::Umfpack*>(&a)}) {
+      CHECK_FALSE(s->params().symmetric_strategy);
+      CHECK(s->params().refinement_steps == 3);
+      CHECK(s->params().blas_threads == 1);
+    }
+  }
+#endif
+
+  SUBCASE("CG: the iteration limit travels with the copy and is reported as not_converged") {
+    const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(K.rows(), 1.0, 2.0);
+    Eigen::VectorXd x;
+    meld::ConjugateGradient full;
+    REQUIRE(full.factorize(K) == meld::SolverStatus::ok);
+    REQUIRE(full.solve(b, x) == meld::SolverStatus::ok);
+    MESSAGE("CG on the 12 x 12 grid Laplacian: " << full.iterations() << " iterations");
+    REQUIRE(full.iterations() > 2);
+    const meld::ConjugateGradient limited({.tolerance = 1e-10, .max_iterations = 2});
+    meld::ConjugateGradient copy(limited), assigned;
+    assigned = limited;
+    for (auto* s : {&copy, &assigned}) {
+      CHECK(s->params().max_iterations == 2);
+      REQUIRE(s->factorize(K) == meld::SolverStatus::ok);
+      CHECK(s->solve(b, x) == meld::SolverStatus::not_converged);
+      CHECK(s->iterations() == 2);
+    }
+  }
+}
+
+TEST_CASE("LDL^T reports a vanishing pivot that Eigen accepts as a failed factorisation") {
+  // diag(1, 1e-20): Eigen's LDL^T succeeds (no pivot is exactly zero); relative to the largest
+  // pivot the second vanishes, so the matrix is numerically singular.
+  Eigen::SparseMatrix<double> D(2, 2);
+  D.insert(0, 0) = 1.0;
+  D.insert(1, 1) = 1e-20;
+  meld::SimplicialLDLT ldlt;
+  Eigen::VectorXd x;
+  CHECK(ldlt.factorize(D) == meld::SolverStatus::factorization_failed);
+  CHECK(ldlt.solve(Eigen::VectorXd::Ones(2), x) == meld::SolverStatus::invalid);
+  CHECK(ldlt.negative_pivots() == -1);
+  D.coeffRef(1, 1) = 1e-12;
+  REQUIRE(ldlt.factorize(D) == meld::SolverStatus::ok);
+  REQUIRE(ldlt.solve(Eigen::VectorXd::Ones(2), x) == meld::SolverStatus::ok);
+  CHECK(x(1) == doctest::Approx(1e12));
+}
+
+#if defined(MELD_HAVE_CHOLMOD)
+TEST_CASE("CHOLMOD: a copy forgets the LDL^T fallback's factorisation and keeps whether to use it") {
+  // diag(2, -1, 3): indefinite, so LL^T fails and LDL^T takes over.
+  Eigen::SparseMatrix<double> D(3, 3);
+  D.insert(0, 0) = 2.0;
+  D.insert(1, 1) = -1.0;
+  D.insert(2, 2) = 3.0;
+  const Eigen::VectorXd b = Eigen::VectorXd::Ones(3);
+  Eigen::VectorXd x;
+  meld::Cholmod chol;
+  REQUIRE(chol.factorize(D) == meld::SolverStatus::ok);
+  CHECK(chol.indefinite());
+  REQUIRE(chol.solve(b, x) == meld::SolverStatus::ok);
+  CHECK((D * x - b).norm() <= 1e-14);
+  meld::Cholmod copy(chol);
+  CHECK_FALSE(copy.indefinite());
+  CHECK(copy.solve(b, x) == meld::SolverStatus::invalid);
+  // Assigned from a solver without the fallback: the same matrix now fails.
+  const meld::Cholmod strict({.indefinite_fallback = false});
+  chol = strict;
+  CHECK_FALSE(chol.indefinite());
+  CHECK(chol.solve(b, x) == meld::SolverStatus::invalid);
+  CHECK_FALSE(chol.params().indefinite_fallback);
+  CHECK(chol.factorize(D) == meld::SolverStatus::factorization_failed);
+  CHECK_FALSE(chol.indefinite());
+  REQUIRE(copy.factorize(D) == meld::SolverStatus::ok);
+  CHECK(copy.indefinite());
+}
+#endif

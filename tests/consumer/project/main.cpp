@@ -1,19 +1,20 @@
-// A consumer program: a 2 x 2 system solved with the default linear solver and, when meld was built
-// with it, with CHOLMOD, so the package must carry its optional dependencies to the consumer.
-#include <meld/core/types.hpp>
-#include <meld/solve/linear_solvers.hpp>
+// A consumer program: a 2 x 2 system solved with every linear solver the program was built with,
+// chosen by name. Linked with meld::meld alone it has Eigen's solvers only; linked with a
+// component target (meld::cholmod, meld::umfpack) it has that backend too, and "auto" takes it.
+#include <meld/solve/solver_choice.hpp>
 
-#include <cmath>
 #include <cstdio>
+#include <type_traits>
 
-template <class Solver>
-bool solves(const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b) {
-  Solver s;
-  Eigen::VectorXd x;
-  const bool ok = s.analyze(K) == meld::SolverStatus::ok && s.factorize(K) == meld::SolverStatus::ok &&
-                  s.solve(b, x) == meld::SolverStatus::ok;
-  return ok && (K * x - b).norm() < 1e-12;
-}
+#if defined(MELD_CONSUMER_BASE) && (defined(MELD_HAVE_CHOLMOD) || defined(MELD_HAVE_UMFPACK))
+#error "meld::meld alone must not carry SuiteSparse (that is what meld::cholmod and meld::umfpack are for)"
+#endif
+#if defined(MELD_CONSUMER_EXPECT_CHOLMOD) != defined(MELD_HAVE_CHOLMOD)
+#error "meld::cholmod must define MELD_HAVE_CHOLMOD, and nothing else must"
+#endif
+#if defined(MELD_CONSUMER_EXPECT_UMFPACK) != defined(MELD_HAVE_UMFPACK)
+#error "meld::umfpack must define MELD_HAVE_UMFPACK, and nothing else must"
+#endif
 
 int main() {
   Eigen::SparseMatrix<double> K(2, 2);
@@ -22,12 +23,22 @@ int main() {
   K.insert(1, 0) = 1.0;
   K.insert(1, 1) = 3.0;
   const Eigen::VectorXd b = meld::Vec<2>(1.0, 2.0);
-  bool ok = solves<meld::SimplicialLDLT>(K, b);
-#if defined(MELD_HAVE_CHOLMOD)
-  ok = ok && solves<meld::Cholmod>(K, b);
-  std::printf("meld consumer: solved with ldlt and cholmod\n");
+  bool ok = true;
+  for (const auto name : meld::linear_solver_names) {
+    const bool solved = meld::with_linear_solver(name, [&]<class S>(std::type_identity<S>) {
+      S s;
+      Eigen::VectorXd x;
+      return s.analyze(K) == meld::SolverStatus::ok && s.factorize(K) == meld::SolverStatus::ok &&
+             s.solve(b, x) == meld::SolverStatus::ok && (K * x - b).norm() < 1e-12;
+    });
+    std::printf("meld consumer: %.*s %s\n", static_cast<int>(name.size()), name.data(),
+                solved ? "solved" : "FAILED");
+    ok = ok && solved;
+  }
+#if defined(MELD_HAVE_UMFPACK)
+  ok = ok && meld::auto_linear_solver({.unsymmetric = true}) == "umfpack";
 #else
-  std::printf("meld consumer: solved with ldlt (no CHOLMOD)\n");
+  ok = ok && meld::auto_linear_solver({.unsymmetric = true}) == "lu";
 #endif
   return ok ? 0 : 1;
 }
