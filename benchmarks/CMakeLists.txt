@@ -3,16 +3,9 @@ find_package(benchmark REQUIRED)
 file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench_*.cpp)
 foreach(src ${sources})
   get_filename_component(name ${src} NAME_WE)
-  # Whole example runs go through the examples' driver: only with MELD_BUILD_EXAMPLES.
-  if(name STREQUAL "bench_examples" AND NOT TARGET meld_example_driver)
-    continue()
-  endif()
   string(REPLACE "bench_" "meld_bench_" target ${name})
   add_executable(${target} ${src})
   # With the optional SuiteSparse backends found (meld::cholmod, meld::umfpack).
   target_link_libraries(${target} PRIVATE meld_dev ${MELD_BACKEND_TARGETS} benchmark::benchmark
                                           benchmark::benchmark_main)
-  if(name STREQUAL "bench_examples")
-    target_link_libraries(${target} PRIVATE meld_example_driver)
-  endif()
 endforeach()

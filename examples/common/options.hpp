@@ -1,24 +1,26 @@
 #pragma once
-// Shared command line, load stepping and output of the two reference examples (DESIGN.md 10.3):
-// reaction.csv, a VTU file per step with a PVD index, reaction.svg, and one progress line per step.
-// The solver instantiations live in driver.cpp, compiled once for both examples.
+// The command line of the reference examples (DESIGN.md 10.3: --steps, --refine, --no-adapt,
+// --output, --solver, --quiet, --help and the study options). Only parsing lives here; what the
+// options mean is in each example's main.cpp.
 
 #include <meld/core/error.hpp>
-#include <meld/io/svg_mesh.hpp>
-#include <meld/material/j2_finite_strain.hpp>
-#include <meld/mesh/mesh.hpp>
+#include <meld/solve/solver_choice.hpp>
 
 #include <array>
-#include <chrono>
-#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
-#include <functional>
 #include <iostream>
 #include <string>
 #include <vector>
 
 namespace example {
+
+/// "auto | ldlt | lu | ...": the linear solvers of this build.
+inline std::string solver_names() {
+  std::string s = "auto";
+  for (const auto n : meld::linear_solver_names) s += " | " + std::string(n);
+  return s;
+}
 
 struct Options {
   int steps = 15;
@@ -53,17 +55,7 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "  --no-adapt       keep the initial discretisation (no FE-to-EFG conversion or refinement)\n"
      << "  --output DIR     where reaction.csv, reaction.svg and the VTU/PVD files go (default "
      << d.output.string() << ")\n"
-     << "  --solver NAME    auto | ldlt | lu | cg"
-     <<
-#if defined(MELD_HAVE_CHOLMOD)
-      " | cholmod"
-     <<
-#endif
-#if defined(MELD_HAVE_UMFPACK)
-      " | umfpack"
-     <<
-#endif
-      "  (default auto: umfpack where SuiteSparse was found,\n"
+     << "  --solver NAME    " << solver_names() << "  (default auto: umfpack where SuiteSparse was found,\n"
      << "                   else lu, for the unsymmetric tangents of F-bar and of the consistently\n"
      << "                   integrated EFG zone; cholmod where found, else ldlt, for a fixed all-FE\n"
      << "                   run without F-bar, whose tangent is symmetric)\n"
@@ -132,15 +124,7 @@ inline Options parse(int argc, char** argv, Options o) {
       o.output = value(i);
     } else if (a == "--solver") {
       o.solver = value(i);
-      if (o.solver != "auto" && o.solver != "ldlt" && o.solver != "lu" && o.solver != "cg"
-#if defined(MELD_HAVE_CHOLMOD)
-          && o.solver != "cholmod"
-#endif
-#if defined(MELD_HAVE_UMFPACK)
-          && o.solver != "umfpack"
-#endif
-      )
-        meld::raise("--solver: unknown solver '", o.solver, "' (see --help)");
+      meld::check_linear_solver(o.solver, {});  // a known name; whether it suits the run: the library
     } else if (a == "--family") {
       o.family = value(i);
       if (o.family != "maxent" && o.family != "mls")
@@ -194,45 +178,7 @@ inline Options parse(int argc, char** argv, Options o) {
       meld::raise("unknown option '", a, "' (see --help)");
     }
   }
-  // auto: the tangent of fully integrated hex8 is symmetric (tests/solve/test_tangent_properties.cpp),
-  // so a fixed all-FE run without F-bar takes a Cholesky factorisation: CHOLMOD's supernodal one
-  // where SuiteSparse was found (about 3 times faster than Eigen's simplicial LDL^T on the 3905-node
-  // plate, docs/benchmarks.md), else LDL^T. F-bar and the VCI of an EFG zone (which an adaptive run
-  // or a saved discretisation may have) make it unsymmetric: UMFPACK where SuiteSparse was found
-  // (about 3 times faster than SparseLU on the refined EFG zones), else SparseLU.
-  if (o.solver == "auto") {
-#if defined(MELD_HAVE_UMFPACK)
-    const char* lu = "umfpack";
-#else
-    const char* lu = "lu";
-#endif
-#if defined(MELD_HAVE_CHOLMOD)
-    const char* cholesky = "cholmod";
-#else
-    const char* cholesky = "ldlt";
-#endif
-    o.solver = (!o.adapt && !o.fbar && !o.has_efg_region && o.discretisation.empty()) ? cholesky : lu;
-  }
-  if (o.fbar && (o.solver == "ldlt" || o.solver == "cg" || o.solver == "cholmod"))
-    meld::raise("--solver ", o.solver,
-                ": the F-bar tangent is unsymmetric, use --solver lu (or leave F-bar off)");
   return o;
 }
-
-/// What an example defines: its mesh, material, boundary conditions and the reaction it reports.
-struct Problem {
-  std::string name;  // file prefix
-  meld::Mesh<3> mesh;
-  meld::J2FiniteStrain::Params material;
-  std::function<void(std::function<void(const std::string&, int, double)>)> boundary_conditions;
-  std::string load_set;  // node set whose reaction is reported
-  int load_component = 0;
-  double load_amplitude = 0.0;  // prescribed displacement magnitude at the last step
-  std::string x_label, y_label;
-  meld::io::SvgView view;  // how zones*.svg and plastic_strain.svg look at the body
-};
-
-/// Parse the command line and run; returns the process exit code. Errors are printed, not thrown.
-int main(int argc, char** argv, const Options& defaults, const std::function<Problem(const Options&)>& make);
 
 }  // namespace example

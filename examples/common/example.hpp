@@ -1,0 +1,48 @@
+#pragma once
+// What the two reference examples share besides the library: the command line (options.hpp), the
+// progress line of DESIGN.md 10.3, the seed's study (FE only, adaptive, every adaptive stage fixed)
+// and the error handling of main(). The policy bundles a command line can choose are compiled
+// once, in bundles.cpp.
+
+#include "options.hpp"
+
+#include <meld/io/step_recorder.hpp>
+#include <meld/material/j2_finite_strain.hpp>
+#include <meld/runtime_hybrid_solver.hpp>
+
+#include <filesystem>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+// Compiled once in bundles.cpp, not in every example.
+extern template class meld::RuntimeHybridSolver<3, meld::J2FiniteStrain>;
+
+namespace example {
+
+using Solver = meld::RuntimeHybridSolver<3, meld::J2FiniteStrain>;
+
+/// What one run leaves behind, for the study.
+struct RunResult {
+  std::vector<meld::io::StepRow> rows;
+  std::vector<std::pair<int, std::filesystem::path>> stages;  // (step after which, discretisation file)
+  meld::HybridTimings timings;
+  double seconds = 0.0;
+};
+
+/// The first line of a run: the discretisation and the choices made.
+void print_header(const Options& o, const std::string& name, const Solver& solver);
+/// The progress line of a step (DESIGN.md 10.3), and with --verbose Newton's residuals.
+void print_progress(const Options& o, const meld::io::StepRow& row, const meld::AdaptiveStepReport& rep,
+                    const Solver& solver);
+/// The last lines: the time split and where the table went.
+void print_summary(const Options& o, const RunResult& r);
+
+/// Parse the command line, then run the example once (`run`) or, with --study, the whole study
+/// (`labels`: the example's name and axis labels for study.svg); returns the process exit code. A
+/// meld::Error is printed, not thrown.
+int main(int argc, char** argv, const Options& defaults, const meld::io::RecorderOptions& labels,
+         const std::function<RunResult(const Options&)>& run);
+
+}  // namespace example

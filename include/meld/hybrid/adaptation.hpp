@@ -1,0 +1,245 @@
+#pragma once
+/// @file
+/// One adaptation of the hybrid discretisation (DESIGN 1 steps 4-6, DESIGN 8), in three parts that
+/// meld::HybridSolver runs in turn:
+///  1. plan_adaptation: the new layout (marked FE elements converted, marked EFG cells refined,
+///     hanging-node closure) from a copy of the current one;
+///  2. CarriedFields: what the new stage needs of the current one (the displacement field at the
+///     new nodes, the old integration points with their states and deformation gradients), taken
+///     before the new stage is built;
+///  3. settle: on the new stage, nodal parameters that reproduce the carried field, the history
+///     transferred by MLS, and equilibrium restored at the same load factor (or the step solved
+///     again from its transferred start).
+/// A failure anywhere raises meld::Error; the caller then keeps the current stage.
+
+#include <meld/adapt/error_estimate.hpp>
+#include <meld/adapt/refinement.hpp>
+#include <meld/adapt/transfer.hpp>
+#include <meld/core/error.hpp>
+#include <meld/hybrid/stage.hpp>
+#include <meld/solve/linear_solvers.hpp>
+
+#include <algorithm>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+namespace meld {
+
+/// What happens after the discretisation changed in a step.
+enum class AfterAdaptation {
+  equilibrate,  ///< transfer the converged state, restore equilibrium at the same load factor
+  resolve,      ///< transfer the state of the start of the step and solve the step again
+};
+
+/// The adaptive loop's parameters (HybridSolver::Params::adapt).
+struct AdaptParams {
+  bool enabled = true;  ///< advance() estimates, marks, converts and refines after each step
+  ErrorParams error{};  ///< eta_bar (25 %), d_max^p (1.1), recovery and fit options
+  RefinementLimits limits{};
+  AfterAdaptation after = AfterAdaptation::equilibrate;
+  /// Adaptation rounds per step (each: estimate, adapt, equilibrium); 1 as in DESIGN.md 1.
+  int rounds = 1;
+};
+
+/// What one adaptation (conversion, refinement, closure, transfer, equilibrium) did.
+struct AdaptReport {
+  bool changed = false;
+  Index converted = 0;          ///< marked FE elements made EFG cells
+  Index closure_converted = 0;  ///< FE elements converted because they had hanging nodes
+  Index refined = 0;            ///< EFG cells split into 2^Dim children
+  Index nodes_added = 0;
+  Index skipped = 0;  ///< marked cells left alone because of the refinement limits
+  TransferReport transfer;
+  StepReport equilibrium;  ///< the Newton iterations that restored equilibrium (or re-solved the step)
+  /// Newton could not restore equilibrium in place (`equilibrium_failure` says why) and the step was
+  /// solved again from its transferred start; `equilibrium` counts both attempts.
+  bool resolved = false;
+  std::string equilibrium_failure;
+  /// Equilibrium could not be restored on the new discretisation (nor the step re-solved): the
+  /// previous discretisation and its converged state were kept; `failure` says why.
+  bool rejected = false;
+  std::string failure;
+};
+
+/// A load step of the adaptive procedure (DESIGN.md section 1).
+struct AdaptiveStepReport {
+  StepReport solve;  ///< the step on the discretisation it started with
+  bool estimated = false;
+  double eta = 0.0;  ///< global relative error of the step, percent (if estimated)
+  Index marked = 0;
+  AdaptReport adapt;  ///< all adaptation rounds of the step together
+  int iterations() const { return solve.iterations + adapt.equilibrium.iterations; }
+};
+
+/// Wall-clock split of a run (seconds), for the benchmarks of docs/benchmarks.md.
+struct HybridTimings {
+  double tables = 0.0;      ///< Voronoi, supports, shape-function tables, VCI, sparsity pattern
+  double assembly = 0.0;    ///< residual and tangent assembly
+  double linear = 0.0;      ///< factorisations and solves
+  double estimation = 0.0;  ///< error estimation and marking
+  double refinement = 0.0;  ///< conversion, refinement, closure
+  double transfer = 0.0;    ///< history and displacement transfer
+};
+
+/// Add the counts of a further adaptation round `a` to `total` (the last round's transfer report,
+/// Newton history and failure messages are kept).
+inline AdaptReport& operator+=(AdaptReport& total, const AdaptReport& a) {
+  total.changed = total.changed || a.changed;
+  total.converted += a.converted;
+  total.closure_converted += a.closure_converted;
+  total.refined += a.refined;
+  total.nodes_added += a.nodes_added;
+  total.skipped += a.skipped;
+  total.transfer = a.transfer;
+  total.equilibrium.lambda_begin = a.equilibrium.lambda_begin;
+  total.equilibrium.lambda_end = a.equilibrium.lambda_end;
+  total.equilibrium.iterations += a.equilibrium.iterations;
+  total.equilibrium.cutbacks += a.equilibrium.cutbacks;
+  total.equilibrium.substeps += a.equilibrium.substeps;
+  total.equilibrium.last = a.equilibrium.last;
+  total.resolved = total.resolved || a.resolved;
+  if (a.resolved) total.equilibrium_failure = a.equilibrium_failure;
+  if (a.rejected) {
+    total.rejected = true;
+    total.failure = a.failure;
+  }
+  return total;
+}
+
+/// The layout after the changes `est` marks: marked FE elements become EFG cells, marked EFG cells
+/// are refined (within `limits`), and FE elements left with hanging nodes are converted. Fills the
+/// counts of `rep` (changed, converted, refined, closure_converted, nodes_added, skipped).
+template <int Dim>
+Discretisation<Dim> plan_adaptation(Discretisation<Dim> layout, const ErrorEstimate& est,
+                                    const RefinementLimits& limits, AdaptReport& rep) {
+  std::vector<Index> refine;
+  for (Index c : est.marked) {
+    if (c < 0 || c >= layout.mesh.num_cells()) raise("adapt: marked cell ", c, " does not exist");
+    if (layout.is_efg[static_cast<std::size_t>(c)]) {
+      refine.push_back(c);
+    } else {
+      layout.is_efg[static_cast<std::size_t>(c)] = 1;
+      ++rep.converted;
+    }
+  }
+  const auto rr = refine_cells<Dim>(layout.mesh, layout.is_efg, layout.level, refine, limits);
+  rep.refined = rr.cells_refined;
+  rep.closure_converted = rr.cells_converted;
+  rep.nodes_added = rr.nodes_added;
+  rep.skipped = rr.skipped_level + rr.skipped_nodes;
+  rep.changed = rep.converted > 0 || rep.refined > 0 || rep.closure_converted > 0;
+  return layout;
+}
+
+/// What a new stage takes over from the current one: the displacement field of the converged state
+/// (`end`) and of the start of the step (`start`) at every node of the new mesh (old nodes first),
+/// and the old integration points with their histories and the deformation each history belongs to.
+template <int Dim, class Stage>
+struct CarriedFields {
+  using State = typename Stage::State;
+  PointMatrix<Dim> v_end, v_start;  ///< `Dim x new nodes`; v_end empty when only the start is needed
+  PointMatrix<Dim> X;               ///< old integration points
+  std::vector<State> end, start;
+  std::vector<Mat<3>> F_end, F_start;
+  double lambda = 0.0, lambda_begin = 0.0;
+
+  /// Take the fields of `old` at the nodes `new_nodes` of the new mesh; `with_end`: the converged
+  /// state too (not needed when the step is solved again).
+  CarriedFields(const Stage& old, const PointMatrix<Dim>& new_nodes, bool with_end) {
+    const auto& d = old.discretisation();
+    const auto& e = old.engine();
+    const Eigen::VectorXd u_start = old.step_start_displacement();
+    if (with_end) v_end = d.field_at_nodes(e.displacement(), new_nodes);
+    v_start = d.field_at_nodes(u_start, new_nodes);
+    X = d.point_positions();
+    end = e.states();
+    start = old.step_start_states();
+    if (with_end) F_end = d.deformation_gradients(e.displacement());
+    F_start = d.deformation_gradients(u_start);
+    lambda = e.load_factor();
+    lambda_begin = old.step_start_load_factor();
+  }
+};
+
+/// Settle the new stage `s` on the carried fields (DESIGN 8): nodal parameters from the carried
+/// displacements (collocation, meld::HybridDiscretisation::parameters_from_values), the history by
+/// MLS onto the new points (meld::transfer_history), then equilibrium at the same load factor; if
+/// Newton cannot restore it from the transferred state (a large change of a plastic zone), the step
+/// is solved again from its transferred start, where cut-backs are available. With
+/// AfterAdaptation::resolve the step is solved again directly. Raises meld::Error when that fails
+/// too. `transfer_seconds` accumulates the time of the transfers.
+template <int Dim, class Stage, class Material>
+void settle(Stage& s, const CarriedFields<Dim, Stage>& c, const Material& material, AfterAdaptation after,
+            int step, AdaptReport& rep, double& transfer_seconds) {
+  // The collocation system is small and unsymmetric; Eigen's SparseLU solves it for every bundle,
+  // so the transferred state does not depend on the analysis' linear solver.
+  using Collocation = SparseLU;
+  const auto& d = s.discretisation();
+  auto& engine = s.engine();
+  const bool resolve = after == AfterAdaptation::resolve;
+  auto lap = [t = std::chrono::steady_clock::now()]() mutable {
+    const auto now = std::chrono::steady_clock::now();
+    const double dt = std::chrono::duration<double>(now - t).count();
+    t = now;
+    return dt;
+  };
+  const auto bcs = std::span<const Dirichlet<Dim>>(s.conditions());
+  const Eigen::VectorXd u_end =
+      resolve ? Eigen::VectorXd() : d.parameters_from_values(c.v_end, bcs, Collocation{});
+  const Eigen::VectorXd u_start = d.parameters_from_values(c.v_start, bcs, Collocation{});
+  transfer_seconds += lap();
+  const double size = (d.mesh().nodes.rowwise().maxCoeff() - d.mesh().nodes.rowwise().minCoeff()).norm();
+  const PointMatrix<Dim> new_X = d.point_positions();
+  auto transfer = [&](const Eigen::VectorXd& u_new, const auto& old_states,
+                      const std::vector<Mat<3>>& F_old) {
+    lap();
+    const std::vector<Mat<3>> F = d.deformation_gradients(u_new);
+    auto states = transfer_history<Dim>(material, c.X, std::span<const typename Stage::State>(old_states),
+                                        std::span<const Mat<3>>(F_old), new_X, std::span<const Mat<3>>(F),
+                                        1e-10 * size, &rep.transfer);
+    transfer_seconds += lap();
+    return states;
+  };
+  auto resolve_step = [&] {
+    engine.set_state(u_start, transfer(u_start, c.start, c.F_start), c.lambda_begin);
+    s.begin_step();
+    const auto r = engine.advance(c.lambda, step);
+    // Its increment holds the correction of the transferred start: no base for extrapolation.
+    engine.forget_increment();
+    rep.equilibrium.iterations += r.iterations;
+    rep.equilibrium.cutbacks += r.cutbacks;
+    rep.equilibrium.substeps += r.substeps;
+    rep.equilibrium.last = r.last;
+  };
+  rep.equilibrium.lambda_begin = c.lambda_begin;
+  rep.equilibrium.lambda_end = c.lambda;
+  if (resolve) return resolve_step();
+  engine.set_state(u_end, transfer(u_end, c.end, c.F_end), c.lambda);
+  auto nr = engine.equilibrate();
+  rep.equilibrium.iterations = nr.iterations;
+  rep.equilibrium.substeps = 1;
+  if (nr.converged) {
+    rep.equilibrium.last = std::move(nr);
+    return;
+  }
+  rep.resolved = true;
+  rep.equilibrium_failure = nr.failure;
+  // A bounded attempt: each failed sub-step costs a full Newton loop on the new discretisation.
+  struct Cutbacks {  // restored on every way out
+    NewtonParams& p;
+    int saved;
+    ~Cutbacks() { p.max_cutbacks = saved; }
+  } cutbacks{engine.newton_params(), engine.newton_params().max_cutbacks};
+  engine.newton_params().max_cutbacks = std::min(cutbacks.saved, 1);
+  try {
+    resolve_step();
+  } catch (const Error& e) {
+    raise("step ", step, ": equilibrium at load factor ", c.lambda,
+          " could not be restored after the adaptation (", rep.converted + rep.closure_converted,
+          " elements converted, ", rep.refined, " cells refined): ", nr.failure,
+          "; solving the step again failed too: ", e.what());
+  }
+}
+
+}  // namespace meld

@@ -1,0 +1,96 @@
+#pragma once
+/// @file
+/// meld::HybridStage: one stage of an adaptive analysis, i.e. a built discretisation with the
+/// Newton engine that solves on it and the state at the start of the current step. An adaptation
+/// builds the next stage beside the current one and either takes it or drops it: a failed
+/// adaptation leaves the current stage exactly as it was (nothing is rebuilt).
+
+#include <meld/core/concepts.hpp>
+#include <meld/core/error.hpp>
+#include <meld/hybrid/discretisation.hpp>
+#include <meld/solve/static_solver.hpp>
+
+#include <chrono>
+#include <span>
+#include <string>
+#include <utility>
+#include <vector>
+
+namespace meld {
+
+/// A boundary condition in terms of a node set (plain data): `u_k = amplitude * lambda` on the
+/// nodes of `node_set` at load factor `lambda` (amplitude 0: the DOFs are fixed). For values that
+/// are not linear in the load factor, see HybridSolver::prescribe with a function.
+struct BoundaryCondition {
+  std::string node_set;
+  int component = 0;
+  double amplitude = 0.0;
+};
+
+/// A stage: discretisation + engine + start of the current step. Not copyable or movable (the
+/// engine holds pointers into the discretisation's tables); held by std::unique_ptr.
+template <int Dim, ShapeFunctionFamily Family, ConstitutiveModel Material, LinearSolver Solver>
+class HybridStage {
+ public:
+  using State = typename Material::State;
+  using Engine = StaticSolver<Dim, Material, Solver>;
+
+  /// Build the discretisation of `layout` and an engine on it with the conditions `conditions`
+  /// (their node sets are taken from the layout's mesh, so a refined mesh's new boundary nodes are
+  /// included).
+  HybridStage(Discretisation<Dim> layout, const Family& family, const DiscretisationParams& dp,
+              const std::vector<Dirichlet<Dim>>& conditions, const Material& material,
+              const typename Solver::Params& solver, const NewtonParams& newton)
+      : bcs_(on_mesh(conditions, layout.mesh)),
+        disc_(std::move(layout), family, dp, bcs_),
+        engine_(disc_.points(), disc_.fbar_centres(), make_dof_map<Dim>(disc_.num_nodes(), bcs_), bcs_,
+                disc_.mesh().nodes, material, Solver(solver), newton) {}
+
+  HybridStage(const HybridStage&) = delete;
+  HybridStage& operator=(const HybridStage&) = delete;
+
+  const HybridDiscretisation<Dim, Family>& discretisation() const { return disc_; }
+  Engine& engine() { return engine_; }
+  const Engine& engine() const { return engine_; }
+  /// The conditions with the node ids of this stage's mesh.
+  const std::vector<Dirichlet<Dim>>& conditions() const { return bcs_; }
+
+  /// Remember the current state as the start of the step about to be solved.
+  void begin_step() {
+    u_begin_ = engine_.displacement();
+    states_begin_ = engine_.states();
+    lambda_begin_ = engine_.load_factor();
+  }
+  /// The state at the start of the current step (zero displacement and the engine's states before
+  /// the first step).
+  Eigen::VectorXd step_start_displacement() const {
+    const Index n = engine_.displacement().size();
+    return u_begin_.size() == n ? u_begin_ : Eigen::VectorXd::Zero(n);
+  }
+  const std::vector<State>& step_start_states() const {
+    return states_begin_.empty() ? engine_.states() : states_begin_;
+  }
+  double step_start_load_factor() const { return lambda_begin_; }
+  /// Set the start of the step (a transferred state of a new stage).
+  void set_step_start(Eigen::VectorXd u, std::vector<State> states, double lambda) {
+    u_begin_ = std::move(u);
+    states_begin_ = std::move(states);
+    lambda_begin_ = lambda;
+  }
+
+ private:
+  // The node sets of the conditions on `mesh` (raises meld::Error for a set the mesh lacks).
+  static std::vector<Dirichlet<Dim>> on_mesh(std::vector<Dirichlet<Dim>> bcs, const Mesh<Dim>& mesh) {
+    for (auto& bc : bcs) bc.nodes = mesh.node_set(bc.name);
+    return bcs;
+  }
+
+  std::vector<Dirichlet<Dim>> bcs_;
+  HybridDiscretisation<Dim, Family> disc_;
+  Engine engine_;
+  Eigen::VectorXd u_begin_;
+  std::vector<State> states_begin_;
+  double lambda_begin_ = 0.0;
+};
+
+}  // namespace meld

@@ -1,0 +1,213 @@
+#pragma once
+/// @file
+/// meld::RuntimeHybridSolver: the opt-in runtime choice among HybridSolver bundles, for programs
+/// that pick the shape-function family and the linear solver by name (a command line). It holds one
+/// meld::HybridSolver in a std::variant over {MaxEnt, MLS} x the linear solvers of this build
+/// (meld::linear_solver_names) and forwards to it; the hot paths stay statically dispatched inside
+/// the bundle. Its members are defined out of the class, so a program can compile the bundles once:
+///
+/// @code
+/// // bundles.cpp, compiled once:
+/// template class meld::RuntimeHybridSolver<3, meld::J2FiniteStrain>;
+/// // every other file:
+/// extern template class meld::RuntimeHybridSolver<3, meld::J2FiniteStrain>;
+/// @endcode
+
+#include <meld/approx/maxent.hpp>
+#include <meld/approx/mls.hpp>
+#include <meld/approx/weight.hpp>
+#include <meld/hybrid_solver.hpp>
+#include <meld/solve/solver_choice.hpp>
+
+#include <filesystem>
+#include <span>
+#include <string>
+#include <string_view>
+#include <variant>
+
+namespace meld {
+
+/// The parameters of a RuntimeHybridSolver: those every bundle shares (the shape family's and the
+/// linear solver's own Params keep their defaults).
+template <int Dim, ConstitutiveModel Material>
+struct RuntimeParams {
+  std::string family = "maxent";  ///< maxent | mls
+  std::string solver = "auto";    ///< a name of meld::linear_solver_names, or auto (meld::auto_linear_solver)
+  typename Material::Params material{};
+  NewtonParams newton{};
+  bool fbar = false;                   ///< HybridSolver::Params::fe.fbar
+  int fe_order = 2;                    ///< HybridSolver::Params::fe.gauss_order
+  double dmax = Dim == 3 ? 1.5 : 2.0;  ///< HybridSolver::Params::efg.dmax
+  int efg_order = Dim == 3 ? 3 : 4;    ///< HybridSolver::Params::efg.gauss_order
+  /// HybridSolver::Params::efg.vci (on: VCI wherever the solver handles the unsymmetric tangent)
+  bool vci = true;
+  AdaptParams adapt{};  ///< HybridSolver::Params::adapt
+};
+
+/// What a run asks of its linear solver. `required`: the tangent is unsymmetric whatever the
+/// solver (F-bar, a material without a symmetric tangent); `preferred`: in addition, an EFG zone
+/// (present at the start, or possible later because the run adapts) is integrated consistently
+/// (VCI) only with an unsymmetric solver. "auto" follows `preferred`; a named symmetric solver is
+/// refused only where `required` says so (the EFG zone then goes without VCI).
+struct RunNeeds {
+  SolverNeeds required, preferred;
+};
+template <int Dim, ConstitutiveModel Material>
+RunNeeds solver_needs(const RuntimeParams<Dim, Material>& p, const Discretisation<Dim>& start) {
+  const bool efg = std::find(start.is_efg.begin(), start.is_efg.end(), char(1)) != start.is_efg.end();
+  const bool required = p.fbar || !has_symmetric_tangent<Material>;
+  return {{.unsymmetric = required}, {.unsymmetric = required || (p.vci && (p.adapt.enabled || efg))}};
+}
+
+template <int Dim, ConstitutiveModel Material, class Weight = CubicSpline>
+class RuntimeHybridSolver {
+  template <class... S>
+  static auto bundles(detail::TypeList<S...>)
+      -> std::variant<HybridSolver<Dim, Weight, MaxEnt, Material, S>...,
+                      HybridSolver<Dim, Weight, MLS, Material, S>...>;
+
+ public:
+  using Params = RuntimeParams<Dim, Material>;
+  using Variant = decltype(bundles(detail::LinearSolverList{}));
+
+  /// The bundle `p.family` x `p.solver` ("auto" resolved for this start, solver_needs) on `start`
+  /// (a mesh, all FE, or a saved discretisation; cells may be made EFG with convert_region_to_efg
+  /// on it first). Raises meld::Error for an unknown name or a symmetric-only
+  /// solver on an unsymmetric system.
+  RuntimeHybridSolver(Discretisation<Dim> start, const Params& p);
+  RuntimeHybridSolver(Mesh<Dim> mesh, const Params& p);
+
+  std::string_view family_name() const;
+  std::string_view solver_name() const;
+  /// The bundle itself, for std::visit.
+  Variant& bundle() { return v_; }
+  const Variant& bundle() const { return v_; }
+
+  void prescribe(std::span<const BoundaryCondition> bcs);
+  void build();
+  AdaptiveStepReport advance(double lambda, int step);
+  Vec<Dim> reaction(const std::string& node_set) const;
+  const Discretisation<Dim>& discretisation() const;
+  const Mesh<Dim>& mesh() const;
+  Index num_nodes() const;
+  Index num_fe_cells() const;
+  Index num_efg_cells() const;
+  const std::vector<std::string>& warnings() const;
+  PointMatrix<Dim> nodal_displacements() const;
+  Eigen::MatrixXd cell_fields() const;
+  void write_vtu(const std::filesystem::path& path) const;
+  HybridTimings timings() const;
+
+ private:
+  template <class F>
+  decltype(auto) visit(F&& f) {
+    return std::visit(std::forward<F>(f), v_);
+  }
+  template <class F>
+  decltype(auto) visit(F&& f) const {
+    return std::visit(std::forward<F>(f), v_);
+  }
+  static Variant make(Discretisation<Dim> start, const Params& p);
+  Variant v_;
+};
+
+template <int Dim, ConstitutiveModel Material, class Weight>
+auto RuntimeHybridSolver<Dim, Material, Weight>::make(Discretisation<Dim> start, const Params& p) -> Variant {
+  if (p.family != "maxent" && p.family != "mls")
+    raise("unknown shape-function family '", p.family, "': maxent or mls");
+  const RunNeeds needs = solver_needs(p, start);
+  check_linear_solver(p.solver, needs.required);
+  const std::string_view solver = p.solver == "auto" ? auto_linear_solver(needs.preferred) : p.solver;
+  return with_linear_solver(solver, [&]<class S>(std::type_identity<S>) -> Variant {
+    auto construct = [&]<template <int, class> class Shape>() -> Variant {
+      using H = HybridSolver<Dim, Weight, Shape, Material, S>;
+      typename H::Params hp;
+      hp.material = p.material;
+      hp.newton = p.newton;
+      hp.fe.fbar = p.fbar;
+      hp.fe.gauss_order = p.fe_order;
+      hp.efg.dmax = p.dmax;
+      hp.efg.gauss_order = p.efg_order;
+      hp.efg.vci = p.vci && !S::symmetric_only;
+      hp.adapt = p.adapt;
+      return Variant(std::in_place_type<H>, std::move(start), hp);
+    };
+    return p.family == "mls" ? construct.template operator()<MLS>() : construct.template operator()<MaxEnt>();
+  });
+}
+
+template <int Dim, ConstitutiveModel Material, class Weight>
+RuntimeHybridSolver<Dim, Material, Weight>::RuntimeHybridSolver(Discretisation<Dim> start, const Params& p)
+    : v_(make(std::move(start), p)) {}
+
+template <int Dim, ConstitutiveModel Material, class Weight>
+RuntimeHybridSolver<Dim, Material, Weight>::RuntimeHybridSolver(Mesh<Dim> mesh, const Params& p)
+    : RuntimeHybridSolver(all_fe_discretisation(std::move(mesh)), p) {}
+
+template <int Dim, ConstitutiveModel Material, class Weight>
+std::string_view RuntimeHybridSolver<Dim, Material, Weight>::family_name() const {
+  return visit([](const auto& h) -> std::string_view { return std::decay_t<decltype(h)>::Family::name; });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+std::string_view RuntimeHybridSolver<Dim, Material, Weight>::solver_name() const {
+  return visit([]<class H>(const H&) -> std::string_view { return H::LinearSolverPolicy::name; });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+void RuntimeHybridSolver<Dim, Material, Weight>::prescribe(std::span<const BoundaryCondition> bcs) {
+  visit([&](auto& h) { h.prescribe(bcs); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+void RuntimeHybridSolver<Dim, Material, Weight>::build() {
+  visit([](auto& h) { h.build(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+AdaptiveStepReport RuntimeHybridSolver<Dim, Material, Weight>::advance(double lambda, int step) {
+  return visit([&](auto& h) { return h.advance(lambda, step); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+Vec<Dim> RuntimeHybridSolver<Dim, Material, Weight>::reaction(const std::string& node_set) const {
+  return visit([&](const auto& h) { return h.reaction(node_set); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+const Discretisation<Dim>& RuntimeHybridSolver<Dim, Material, Weight>::discretisation() const {
+  return visit([](const auto& h) -> const Discretisation<Dim>& { return h.discretisation(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+const Mesh<Dim>& RuntimeHybridSolver<Dim, Material, Weight>::mesh() const {
+  return discretisation().mesh;
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+Index RuntimeHybridSolver<Dim, Material, Weight>::num_nodes() const {
+  return mesh().num_nodes();
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+Index RuntimeHybridSolver<Dim, Material, Weight>::num_efg_cells() const {
+  const auto& f = discretisation().is_efg;
+  return static_cast<Index>(std::count(f.begin(), f.end(), char(1)));
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+Index RuntimeHybridSolver<Dim, Material, Weight>::num_fe_cells() const {
+  return mesh().num_cells() - num_efg_cells();
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+const std::vector<std::string>& RuntimeHybridSolver<Dim, Material, Weight>::warnings() const {
+  return visit([](const auto& h) -> const std::vector<std::string>& { return h.warnings(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+PointMatrix<Dim> RuntimeHybridSolver<Dim, Material, Weight>::nodal_displacements() const {
+  return visit([](const auto& h) { return h.nodal_displacements(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+Eigen::MatrixXd RuntimeHybridSolver<Dim, Material, Weight>::cell_fields() const {
+  return visit([](const auto& h) { return h.cell_fields(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+void RuntimeHybridSolver<Dim, Material, Weight>::write_vtu(const std::filesystem::path& path) const {
+  visit([&](const auto& h) { h.write_vtu(path); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+HybridTimings RuntimeHybridSolver<Dim, Material, Weight>::timings() const {
+  return visit([](const auto& h) { return h.timings(); });
+}
+
+}  // namespace meld
