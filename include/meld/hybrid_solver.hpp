@@ -101,10 +101,7 @@ class HybridSolver {
   }
   const Mesh<Dim>& mesh() const { return discretisation().mesh; }
   Index num_nodes() const { return mesh().num_nodes(); }
-  Index num_efg_cells() const {
-    const auto& f = discretisation().is_efg;
-    return static_cast<Index>(std::count(f.begin(), f.end(), char(1)));
-  }
+  Index num_efg_cells() const { return count_efg_cells(discretisation()); }
   Index num_fe_cells() const { return mesh().num_cells() - num_efg_cells(); }
   std::vector<Zone> zones() const {
     std::vector<Zone> z;

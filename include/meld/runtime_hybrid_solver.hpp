@@ -54,7 +54,7 @@ struct RunNeeds {
 };
 template <int Dim, ConstitutiveModel Material>
 RunNeeds solver_needs(const RuntimeParams<Dim, Material>& p, const Discretisation<Dim>& start) {
-  const bool efg = std::find(start.is_efg.begin(), start.is_efg.end(), char(1)) != start.is_efg.end();
+  const bool efg = count_efg_cells(start) > 0;
   const bool required = p.fbar || !has_symmetric_tangent<Material>;
   return {{.unsymmetric = required}, {.unsymmetric = required || (p.vci && (p.adapt.enabled || efg))}};
 }
@@ -182,8 +182,7 @@ Index RuntimeHybridSolver<Dim, Material, Weight>::num_nodes() const {
 }
 template <int Dim, ConstitutiveModel Material, class Weight>
 Index RuntimeHybridSolver<Dim, Material, Weight>::num_efg_cells() const {
-  const auto& f = discretisation().is_efg;
-  return static_cast<Index>(std::count(f.begin(), f.end(), char(1)));
+  return count_efg_cells(discretisation());
 }
 template <int Dim, ConstitutiveModel Material, class Weight>
 Index RuntimeHybridSolver<Dim, Material, Weight>::num_fe_cells() const {

@@ -51,6 +51,12 @@ Discretisation<Dim> all_fe_discretisation(Mesh<Dim> mesh) {
   return {std::move(mesh), std::vector<char>(nc, 0), std::vector<int>(nc, 0)};
 }
 
+/// How many cells of `d` are EFG background cells.
+template <int Dim>
+Index count_efg_cells(const Discretisation<Dim>& d) {
+  return static_cast<Index>(std::count(d.is_efg.begin(), d.is_efg.end(), char(1)));
+}
+
 /// Make every cell of `d` whose centroid lies in `box` an EFG background cell (same nodes, same
 /// DOFs); returns how many cells lie in the box.
 template <int Dim>
@@ -123,9 +129,7 @@ class HybridDiscretisation {
   Index num_nodes() const { return layout_.mesh.num_nodes(); }
   bool is_efg(Index c) const { return layout_.is_efg[static_cast<std::size_t>(c)] != 0; }
   Zone zone(Index c) const { return is_efg(c) ? Zone::efg : Zone::fe; }
-  Index num_efg_cells() const {
-    return static_cast<Index>(std::count(layout_.is_efg.begin(), layout_.is_efg.end(), char(1)));
-  }
+  Index num_efg_cells() const { return count_efg_cells(layout_); }
   Index num_fe_cells() const { return layout_.mesh.num_cells() - num_efg_cells(); }
   /// Whether node I is a corner of an FE element (its DOFs are then nodal values).
   bool on_fe_element(Index I) const { return on_fe_[static_cast<std::size_t>(I)] != 0; }
