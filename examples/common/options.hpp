@@ -30,7 +30,7 @@ struct Options {
   std::filesystem::path output;
   std::string solver = "auto";
   std::string family = "maxent";
-  bool fbar = false;  // fully integrated hex8 as in the seed paper; the EFG zone relieves its locking
+  bool fbar = true;  // F-bar hex8 and F-bar EFG cells; --no-fbar: the seed's fully integrated, plain-F run
   bool quiet = false;
   bool verbose = false;  // Newton's residual sequences after each progress line
   bool vtu = true;
@@ -72,9 +72,10 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "                   discretisation_step_NNN.txt); combine with --no-adapt to keep it fixed\n"
      << "  --study          the whole study: FE only, adaptive, and every adaptive stage without\n"
      << "                   adaptivity, one sub-directory each, all curves in study.svg\n"
-     << "  --fbar           F-bar hex8 elements against volumetric locking (default: fully integrated\n"
-     << "                   hex8, as in the seed paper, which lock under plastic flow)\n"
-     << "  --no-fbar        fully integrated hex8 (the default)\n"
+     << "  --fbar           F-bar against volumetric locking: F-bar hex8 elements, and EFG points whose\n"
+     << "                   J is averaged over their background cell (the default)\n"
+     << "  --no-fbar        the seed's discretisation: fully integrated hex8 and plain-F EFG points,\n"
+     << "                   which lock under plastic flow (for comparison with the seed paper)\n"
      << "  --no-vtu         skip the VTU/PVD files\n"
      << "  --quiet          no progress lines\n"
      << "  --verbose        the relative residuals of every Newton iteration after each progress line\n"

@@ -33,7 +33,7 @@ namespace meld {
 /// @tparam Material a ConstitutiveModel
 /// @tparam Solver a LinearSolver
 template <int Dim, class Weight, template <int, class> class Shape, class Material,
-          class Solver = SimplicialLDLT>
+          class Solver = SparseLU>
 class HybridSolver {
   static_assert(is_supported_dim<Dim>,
                 "meld::HybridSolver: Dim must be 2 or 3 (see docs/design.md#policies)");
@@ -64,7 +64,9 @@ class HybridSolver {
     typename Solver::Params solver{};
     NewtonParams newton{};  ///< the first stage's; later stages inherit the current engine's
     struct Fe {
-      bool fbar = false;    ///< F-bar against volumetric locking (needs an LU-type solver)
+      /// F-bar elements against volumetric locking (de Souza Neto et al. 1996; unsymmetric tangent,
+      /// needs an LU-type solver); false: the seed's fully integrated elements
+      bool fbar = true;
       int gauss_order = 2;  ///< Gauss points per direction in FE elements
     } fe{};
     struct Efg {
@@ -75,6 +77,9 @@ class HybridSolver {
       /// Variationally consistent integration (exact linear patch test, unsymmetric tangent); on by
       /// default when the linear solver handles unsymmetric matrices (meld::apply_vci).
       bool vci = !Solver::symmetric_only;
+      /// F-bar over each background cell (J0 = the cell's volume average of det F) against volumetric
+      /// locking of the EFG points; false: the plain deformation gradient (docs/theory.md)
+      bool fbar = true;
     } efg{};
     AdaptParams adapt{};  ///< enabled, error (eta_bar, d_max^p), limits, after, rounds
   };
@@ -298,15 +303,18 @@ class HybridSolver {
 
   std::unique_ptr<Stage> make_stage(Discretisation<Dim> layout, const NewtonParams& newton) {
     const auto t0 = std::chrono::steady_clock::now();
-    const bool has_efg =
-        std::find(layout.is_efg.begin(), layout.is_efg.end(), char(1)) != layout.is_efg.end();
+    const bool has_efg = count_efg_cells(layout) > 0;
+    if (Solver::symmetric_only && (params_.fe.fbar || (has_efg && params_.efg.fbar)))
+      raise("F-bar (on by default) makes the tangent unsymmetric: use an LU-type solver (e.g. meld::SparseLU, "
+            "--solver lu) or set params.fe.fbar and params.efg.fbar = false (--no-fbar), not '",
+            Solver::name, "'");
     if (has_efg && params_.efg.vci && Solver::symmetric_only)
       raise(
           "variationally consistent integration makes the EFG tangent unsymmetric: use an LU-type solver "
           "(e.g. meld::SparseLU, --solver lu) or set params.efg.vci = false, not '",
           Solver::name, "'");
-    const DiscretisationParams dp{params_.fe.fbar, params_.fe.gauss_order, params_.efg.dmax,
-                                  params_.efg.gauss_order, params_.efg.vci};
+    const DiscretisationParams dp{params_.fe.fbar,         params_.fe.gauss_order, params_.efg.dmax,
+                                  params_.efg.gauss_order, params_.efg.vci,      params_.efg.fbar};
     auto s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton);
     timings_.tables += seconds_since(t0);
     return s;

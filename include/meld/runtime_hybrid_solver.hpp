@@ -35,7 +35,9 @@ struct RuntimeParams {
   std::string solver = "auto";    ///< a name of meld::linear_solver_names, or auto (meld::auto_linear_solver)
   typename Material::Params material{};
   NewtonParams newton{};
-  bool fbar = false;                   ///< HybridSolver::Params::fe.fbar
+  /// HybridSolver::Params::fe.fbar and efg.fbar (false: the seed's fully integrated hex8 and
+  /// plain-F EFG points)
+  bool fbar = true;
   int fe_order = 2;                    ///< HybridSolver::Params::fe.gauss_order
   double dmax = Dim == 3 ? 1.5 : 2.0;  ///< HybridSolver::Params::efg.dmax
   int efg_order = Dim == 3 ? 3 : 4;    ///< HybridSolver::Params::efg.gauss_order
@@ -125,6 +127,7 @@ auto RuntimeHybridSolver<Dim, Material, Weight>::make(Discretisation<Dim> start,
       hp.material = p.material;
       hp.newton = p.newton;
       hp.fe.fbar = p.fbar;
+      hp.efg.fbar = p.fbar;
       hp.fe.gauss_order = p.fe_order;
       hp.efg.dmax = p.dmax;
       hp.efg.gauss_order = p.efg_order;

@@ -27,12 +27,13 @@ meld::Mesh<Dim> distorted_box(unsigned seed) {
 // Check K against central differences of f_int for a given material and state.
 template <int Dim, class Material>
 double tangent_fd_error(const Material& mat, bool fbar, double amplitude, unsigned seed,
-                        std::vector<typename Material::State>* history = nullptr) {
+                        std::vector<typename Material::State>* history = nullptr, bool cell_mean = false) {
   const auto mesh = distorted_box<Dim>(seed);
   std::vector<meld::Index> cells(static_cast<std::size_t>(mesh.num_cells()));
   for (std::size_t e = 0; e < cells.size(); ++e) cells[e] = static_cast<meld::Index>(e);
   meld::PointTable<Dim> table, centres;
   meld::add_fe_points<Dim>(mesh, cells, 2, table, fbar ? &centres : nullptr);
+  if (cell_mean) meld::use_cell_mean_fbar(table);  // J0 = the mean of det F over the cell's points
   meld::DofMap<Dim> dofs(mesh.num_nodes());
   dofs.constrain(0, 0);  // a few constrained DOFs exercise the reduced pattern
   dofs.constrain(1, Dim - 1);
@@ -88,4 +89,46 @@ TEST_CASE("assembled tangent of J2 plasticity with the F-bar method, from a plas
   const meld::J2FiniteStrain mat({.E = 1000.0, .nu = 0.3, .sigma_y = 5.0});
   CHECK(tangent_fd_error<3>(mat, true, 0.05, 6) < 1e-6);
   CHECK(tangent_fd_error<3>(mat, false, 0.05, 7) < 1e-6);
+}
+
+TEST_CASE("cell-mean F-bar (the EFG zone's): assembled tangent equals the derivative of the internal force") {
+  // The same assembly path as EFG cells, on FE points: J0 is the volume average of det F over each
+  // cell's Gauss points, so every point's F-bar depends on the whole cell.
+  const meld::Hencky elastic({.E = 1000.0, .nu = 0.45});
+  CHECK(tangent_fd_error<3>(elastic, false, 0.05, 11, nullptr, true) < 1e-7);
+  CHECK(tangent_fd_error<2>(elastic, false, 0.05, 12, nullptr, true) < 1e-7);
+  const meld::J2FiniteStrain plastic({.E = 1000.0, .nu = 0.3, .sigma_y = 5.0});
+  CHECK(tangent_fd_error<3>(plastic, false, 0.05, 13, nullptr, true) < 1e-6);
+}
+
+TEST_CASE("cell-mean F-bar: a homogeneous deformation is untouched, and a cell's points share J0") {
+  const auto mesh = distorted_box<3>(21);
+  std::vector<meld::Index> cells(static_cast<std::size_t>(mesh.num_cells()));
+  for (std::size_t e = 0; e < cells.size(); ++e) cells[e] = static_cast<meld::Index>(e);
+  meld::PointTable<3> table;
+  meld::add_fe_points<3>(mesh, cells, 2, table);
+  meld::use_cell_mean_fbar(table);
+  CHECK(table.has_fbar());
+  meld::Mat<3> H;
+  H << 0.1, 0.02, -0.03, 0.01, -0.05, 0.04, 0.0, 0.03, 0.07;
+  Eigen::VectorXd u(3 * mesh.num_nodes());
+  for (meld::Index I = 0; I < mesh.num_nodes(); ++I) u.segment<3>(3 * I) = H * mesh.nodes.col(I);
+  const auto F = meld::material_deformation_gradients<3>(table, nullptr, u);
+  for (meld::Index q = 0; q < table.size(); ++q)
+    CHECK((F[static_cast<std::size_t>(q)] - (meld::Mat<3>::Identity() + H)).norm() < 1e-13);
+  // An inhomogeneous field: det Fbar is the cell's weighted mean of det F at each of its points.
+  for (meld::Index I = 0; I < mesh.num_nodes(); ++I) u[3 * I] += 0.05 * std::pow(mesh.nodes(0, I), 2);
+  const auto Fb = meld::material_deformation_gradients<3>(table, nullptr, u);
+  for (meld::Index c = 0; c < mesh.num_cells(); ++c) {
+    double V = 0.0, JV = 0.0;
+    for (meld::Index q = 8 * c; q < 8 * c + 8; ++q) {
+      V += table.weight[static_cast<std::size_t>(q)];
+      JV += table.weight[static_cast<std::size_t>(q)] * meld::deformation_gradient(table, q, u).determinant();
+    }
+    for (meld::Index q = 8 * c; q < 8 * c + 8; ++q) {
+      CHECK(Fb[static_cast<std::size_t>(q)].determinant() == doctest::Approx(JV / V).epsilon(1e-12));
+      CHECK((meld::material_deformation_gradient<3>(table, nullptr, q, u) - Fb[static_cast<std::size_t>(q)])
+                .norm() < 1e-14);
+    }
+  }
 }

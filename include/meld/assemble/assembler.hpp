@@ -1,7 +1,9 @@
 #pragma once
 /// @file
 /// Total-Lagrangian internal force and consistent tangent over a PointTable (FE and EFG points
-/// alike), with the F-bar option of de Souza Neto, Peric, Dunca & Owen (1996) for FE points.
+/// alike), with the F-bar method of de Souza Neto, Peric, Dunca & Owen (1996): `J_0` from the
+/// element's centre in FE elements, from the volume average of `det F` over the cell in EFG
+/// background cells (docs/theory.md#f-bar-in-the-efg-zone).
 ///
 /// @f[ F = I + \sum_a u_a \otimes \nabla_X N_a, \quad
 ///     f_a = \int_{\Omega_0} P \nabla_X N_a \, dV_0, \quad
@@ -26,6 +28,7 @@
 #include <cmath>
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #if defined(MELD_HAVE_OPENMP)
@@ -56,16 +59,80 @@ Mat<Dim> deformation_gradient(const PointTable<Dim>& T, Index q, const Eigen::Ve
   return F;
 }
 
-/// The deformation gradient the material sees at point q: `F`, or `F-bar = (J0 / J)^(1/Dim) F` for
-/// an F-bar point of `T` (`centres` holds the points where `J0` is taken; nullptr: no F-bar).
-/// Returns `F` unchanged if a determinant is not positive.
+/// The points of point q's cell that share its F-bar link, `[first, last)` (points of one cell are
+/// contiguous in a table).
+template <int Dim>
+std::pair<Index, Index> cell_point_range(const PointTable<Dim>& T, Index q) {
+  const auto same = [&](Index p) {
+    const auto i = static_cast<std::size_t>(p), j = static_cast<std::size_t>(q);
+    return T.cell[i] == T.cell[j] && T.fbar_point[i] == T.fbar_point[j];
+  };
+  Index first = q, last = q + 1;
+  while (first > 0 && same(first - 1)) --first;
+  while (last < T.size() && same(last)) ++last;
+  return {first, last};
+}
+
+/// `J_0` of an F-bar cell whose points `[first, last)` have the deformation gradients `F`
+/// (`F[p - first]`): the volume average `sum_p w_p det F_p / sum_p w_p`; 0 if a determinant is not
+/// positive.
+template <int Dim>
+double cell_mean_jacobian(const PointTable<Dim>& T, Index first, Index last, std::span<const Mat<Dim>> F) {
+  double V = 0.0, JV = 0.0;
+  for (Index p = first; p < last; ++p) {
+    const double J = F[static_cast<std::size_t>(p - first)].determinant();
+    if (!(J > 0.0)) return 0.0;
+    V += T.weight[static_cast<std::size_t>(p)];
+    JV += T.weight[static_cast<std::size_t>(p)] * J;
+  }
+  return JV / V;
+}
+
+/// The deformation gradients the material sees at every point of a table for displacements `u`:
+/// `F`, or `F-bar = (J0 / J)^(1/Dim) F` at F-bar points (`J0` from the centre point of `centres`
+/// that the point names, or the cell mean of `det F`; `centres` nullptr: centre links are ignored).
+/// A point keeps `F` where a determinant is not positive.
+template <int Dim>
+std::vector<Mat<Dim>> material_deformation_gradients(const PointTable<Dim>& T, const PointTable<Dim>* centres,
+                                                     const Eigen::VectorXd& u) {
+  std::vector<Mat<Dim>> F(static_cast<std::size_t>(T.size()));
+  for (Index q = 0; q < T.size(); ++q) F[static_cast<std::size_t>(q)] = deformation_gradient(T, q, u);
+  for (Index q = 0; q < T.size();) {
+    const auto [first, last] = cell_point_range(T, q);
+    const Index z = T.fbar_point[static_cast<std::size_t>(q)];
+    q = last;
+    double J0 = 0.0;
+    if (z == PointTable<Dim>::cell_mean)
+      J0 = cell_mean_jacobian(T, first, last, std::span<const Mat<Dim>>(F).subspan(static_cast<std::size_t>(first)));
+    else if (z >= 0 && centres)
+      J0 = deformation_gradient(*centres, z, u).determinant();
+    if (!(J0 > 0.0)) continue;
+    for (Index p = first; p < last; ++p) {
+      Mat<Dim>& Fp = F[static_cast<std::size_t>(p)];
+      const double J = Fp.determinant();
+      if (J > 0.0) Fp *= std::pow(J0 / J, 1.0 / Dim);
+    }
+  }
+  return F;
+}
+
+/// The deformation gradient the material sees at point q (one point of
+/// material_deformation_gradients; for many points call that instead).
 template <int Dim>
 Mat<Dim> material_deformation_gradient(const PointTable<Dim>& T, const PointTable<Dim>* centres, Index q,
                                        const Eigen::VectorXd& u) {
   const Mat<Dim> F = deformation_gradient(T, q, u);
-  const Index z = centres ? T.fbar_point[static_cast<std::size_t>(q)] : Index(-1);
-  if (z < 0) return F;
-  const double J = F.determinant(), J0 = deformation_gradient(*centres, z, u).determinant();
+  const Index z = T.fbar_point[static_cast<std::size_t>(q)];
+  double J0 = 0.0;
+  if (z == PointTable<Dim>::cell_mean) {
+    const auto [first, last] = cell_point_range(T, q);
+    std::vector<Mat<Dim>> Fc;
+    for (Index p = first; p < last; ++p) Fc.push_back(deformation_gradient(T, p, u));
+    J0 = cell_mean_jacobian(T, first, last, std::span<const Mat<Dim>>(Fc));
+  } else if (z >= 0 && centres) {
+    J0 = deformation_gradient(*centres, z, u).determinant();
+  }
+  const double J = F.determinant();
   if (!(J > 0.0) || !(J0 > 0.0)) return F;
   return std::pow(J0 / J, 1.0 / Dim) * F;
 }
@@ -162,7 +229,8 @@ class Assembler {
   struct Work {
     Eigen::MatrixXd K;
     Eigen::VectorXd f;
-    Eigen::Matrix<double, Dim, Eigen::Dynamic> t, t0, Q;
+    Eigen::Matrix<double, Dim, Eigen::Dynamic> t, t0, Q, R;  // F-bar: t0 and R on the cell's nodes
+    double J0 = 1.0;
     MaterialResponse resp;
   };
   using TangentD = Eigen::Matrix<double, Dim * Dim, Dim * Dim>;
@@ -198,10 +266,16 @@ class Assembler {
       cell_node_off_.push_back(static_cast<Index>(cell_nodes_.size()));
       q = end;
     }
-    if (centres_) {
-      for (Index q = 0; q < T.size(); ++q) {
-        const Index z = T.fbar_point[static_cast<std::size_t>(q)];
-        if (z < 0) continue;
+    // F-bar links: one per cell; a centre has the nodes of the points it serves.
+    for (Index c = 0; c + 1 < static_cast<Index>(cell_pt_.size()); ++c) {
+      const Index q0 = cell_pt_[static_cast<std::size_t>(c)];
+      const Index z = T.fbar_point[static_cast<std::size_t>(q0)];
+      for (Index q = q0; q < cell_pt_[static_cast<std::size_t>(c) + 1]; ++q) {
+        if (T.fbar_point[static_cast<std::size_t>(q)] != z)
+          raise("assembly: the points of cell ", T.cell[static_cast<std::size_t>(q)],
+                " have different F-bar links (point ", q, ")");
+        if (z < 0 || !centres_) continue;
+        if (z >= centres_->size()) raise("assembly: point ", q, " names F-bar centre ", z, ", which does not exist");
         const auto a = T.nodes(q), b = centres_->nodes(z);
         if (!std::equal(a.begin(), a.end(), b.begin(), b.end()))
           raise("assembly: F-bar centre point ", z, " does not have the nodes of point ", q);
@@ -311,6 +385,51 @@ class Assembler {
     return {cell_nodes_.data() + b, e - b};
   }
 
+  // The F-bar `J_0` of cell c and `t0 = d(ln J_0)/du` on the cell's local DOFs (node-major):
+  // the centre's `det F_0` with `t0_b = F_0^{-T} grad N_b`, or the cell mean
+  // `J_0 = sum_p w_p J_p / V` with `t0_b = sum_p w_p J_p F_p^{-T} grad N_b(X_p) / (V J_0)`.
+  // Returns false (and records the point) where a determinant is not positive.
+  bool fbar_cell(Index c, const Eigen::VectorXd& u, bool with_t0, Work& w, AssemblyReport& rep) const {
+    const PointTable<Dim>& T = *pts_;
+    const Index q0 = cell_pt_[static_cast<std::size_t>(c)], q1 = cell_pt_[static_cast<std::size_t>(c) + 1];
+    const Index z = T.fbar_point[static_cast<std::size_t>(q0)];
+    if (with_t0) w.t0.setZero(Dim, static_cast<Index>(cell_nodes(c).size()));
+    if (z >= 0) {
+      const Mat<Dim> F0 = deformation_gradient(*centres_, z, u);
+      w.J0 = F0.determinant();
+      if (!(w.J0 > 0.0)) {
+        record(rep, MaterialStatus::inverted, q0, c);
+        return false;
+      }
+      if (with_t0) {
+        const Mat<Dim> F0invT = F0.inverse().transpose();
+        const auto G0 = centres_->grads(z);  // the nodes of point q0, in its order
+        const Index off = T.offset[static_cast<std::size_t>(q0)];
+        for (int b = 0; b < T.num_nodes(q0); ++b) w.t0.col(local(off + b)) = F0invT * G0.col(b);
+      }
+      return true;
+    }
+    double V = 0.0, JV = 0.0;
+    for (Index q = q0; q < q1; ++q) {
+      const Mat<Dim> F = deformation_gradient(T, q, u);
+      const double J = F.determinant(), wq = T.weight[static_cast<std::size_t>(q)];
+      if (!(J > 0.0)) {
+        record(rep, MaterialStatus::inverted, q, c);
+        return false;
+      }
+      V += wq;
+      JV += wq * J;
+      if (!with_t0) continue;
+      const Mat<Dim> FinvT = F.inverse().transpose();
+      const auto G = T.grads(q);
+      const Index off = T.offset[static_cast<std::size_t>(q)];
+      for (int b = 0; b < T.num_nodes(q); ++b) w.t0.col(local(off + b)).noalias() += (wq * J) * FinvT * G.col(b);
+    }
+    w.J0 = JV / V;
+    if (with_t0) w.t0 /= JV;
+    return true;
+  }
+
   template <class Material>
   void assemble_cell(const Material& material, Index c, const Eigen::VectorXd& u,
                      std::span<const typename Material::State> old_states,
@@ -322,27 +441,30 @@ class Assembler {
     const int m = nc * Dim;
     w.f.setZero(m);
     if (tangent == Tangent::compute) w.K.setZero(m, m);
+    const Index q0 = cell_pt_[static_cast<std::size_t>(c)];
+    const Index link = T.fbar_point[static_cast<std::size_t>(q0)];
+    const bool fbar = link == PointTable<Dim>::cell_mean || (link >= 0 && centres_);
+    if (fbar) {
+      if (!fbar_cell(c, u, tangent == Tangent::compute, w, rep)) return;
+      if (tangent == Tangent::compute) w.R.setZero(Dim, nc);
+    }
     Mat<Dim> P;
     TangentD A;
-    for (Index q = cell_pt_[static_cast<std::size_t>(c)]; q < cell_pt_[static_cast<std::size_t>(c) + 1];
-         ++q) {
+    for (Index q = q0; q < cell_pt_[static_cast<std::size_t>(c) + 1]; ++q) {
       const auto G = T.grads(q);        // trial gradients: F and the tangent's columns
       const auto Gt = T.test_grads(q);  // test gradients: f and the tangent's rows
       const int n = T.num_nodes(q);
       const Index off = T.offset[static_cast<std::size_t>(q)];
       const Mat<Dim> F = deformation_gradient(T, q, u);
-      const Index z = centres_ ? T.fbar_point[static_cast<std::size_t>(q)] : Index(-1);
-      // F-bar: Fbar = c F with c = (J0 / J)^(1/Dim), J0 = det F at the cell centre.
+      // F-bar: Fbar = c F with c = (J0 / J)^(1/Dim).
       double cf = 1.0;
-      Mat<Dim> F0 = Mat<Dim>::Identity();  // set below for F-bar points
-      if (z >= 0) {
-        F0 = deformation_gradient(*centres_, z, u);
-        const double J = F.determinant(), J0 = F0.determinant();
-        if (!(J > 0.0) || !(J0 > 0.0)) {
+      if (fbar) {
+        const double J = F.determinant();
+        if (!(J > 0.0)) {
           record(rep, MaterialStatus::inverted, q, c);
           continue;
         }
-        cf = std::pow(J0 / J, 1.0 / Dim);
+        cf = std::pow(w.J0 / J, 1.0 / Dim);
       }
       const Mat<Dim> Fm = cf * F;
       const auto status =
@@ -355,8 +477,9 @@ class Assembler {
       rep.plastic_points += w.resp.plastic;
       restrict_response<Dim>(w.resp, P, A);
       const double wq = T.weight[static_cast<std::size_t>(q)];
-      // f = int g P grad N with g = c^(1 - Dim) (g = 1 without F-bar).
-      const double g = z >= 0 ? std::pow(cf, 1 - Dim) : 1.0;
+      // f = int g P grad N with g = c^(1 - Dim) (g = 1 without F-bar): the Cauchy stress of Fbar
+      // integrated over the current volume.
+      const double g = fbar ? std::pow(cf, 1 - Dim) : 1.0;
       const Eigen::Matrix<double, Dim, Eigen::Dynamic> PG = (wq * g) * P * Gt;
       for (int a = 0; a < n; ++a) w.f.template segment<Dim>(local(off + a) * Dim) += PG.col(a);
       if (tangent == Tangent::skip) continue;
@@ -372,24 +495,29 @@ class Assembler {
           w.K.template block<Dim, Dim>(ra, local(off + b) * Dim) += s * blk;
         }
       }
-      if (z >= 0) {
-        // Linearisation of c and g: delta = dc / c = (1/Dim) (F0^{-T} : dF0 - F^{-T} : dF),
+      if (fbar) {
+        // Linearisation of c and g: delta = dc / c = (1/Dim) (t0 . du - F^{-T} : dF), so
         // K_{ai,bk} += w g Q^a_i (1/Dim) (t0_b - t_b)_k with Q^a = (c (A : F) + (1 - Dim) P) grad N_a.
-        const Mat<Dim> FinvT = F.inverse().transpose(), F0invT = F0.inverse().transpose();
-        const auto G0 = centres_->grads(z);
+        // The t0 part is the same for every point of the cell: R = sum_q w g Q / Dim, one rank-one
+        // update R t0^T after the loop.
+        const Mat<Dim> FinvT = F.inverse().transpose();
         w.t = FinvT * G;
-        w.t0 = F0invT * G0;
         Eigen::Matrix<double, Dim * Dim, 1> AF =
             A * Eigen::Map<const Eigen::Matrix<double, Dim * Dim, 1>>(F.data());
         const Mat<Dim> S = cf * Eigen::Map<const Mat<Dim>>(AF.data()) + (1.0 - Dim) * P;
         w.Q = S * Gt;
         const double s2 = wq * g / Dim;
-        for (int a = 0; a < n; ++a)
+        for (int a = 0; a < n; ++a) {
+          w.R.col(local(off + a)) += s2 * w.Q.col(a);
           for (int b = 0; b < n; ++b)
-            w.K.template block<Dim, Dim>(local(off + a) * Dim, local(off + b) * Dim).noalias() +=
-                s2 * w.Q.col(a) * (w.t0.col(b) - w.t.col(b)).transpose();
+            w.K.template block<Dim, Dim>(local(off + a) * Dim, local(off + b) * Dim).noalias() -=
+                s2 * w.Q.col(a) * w.t.col(b).transpose();
+        }
       }
     }
+    if (fbar && tangent == Tangent::compute)
+      w.K.noalias() += Eigen::Map<const Eigen::VectorXd>(w.R.data(), m) *
+                       Eigen::Map<const Eigen::VectorXd>(w.t0.data(), m).transpose();
   }
 
   void scatter_cell(Index c, const Work& w, Eigen::VectorXd& f_int, Tangent tangent,

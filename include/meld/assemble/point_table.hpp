@@ -12,6 +12,7 @@
 #include <meld/fe/reference_cell.hpp>
 #include <meld/mesh/mesh.hpp>
 
+#include <algorithm>
 #include <span>
 #include <vector>
 
@@ -19,8 +20,10 @@ namespace meld {
 
 /// Integration points in compressed rows: point q couples nodes `node[offset[q] .. offset[q+1])`,
 /// with values `N` and reference gradients `dN` (`Dim x total`, one column per (point, node)).
-/// `fbar_point[q]` names the point of `fbar` (the cell-centre table) that supplies `F_0` for the
-/// F-bar method, or -1 (no F-bar: EFG points, or F-bar off).
+/// `fbar_point[q]` says where the F-bar method takes `J_0` for point q: the point of the centre
+/// table that it names (FE elements: `J_0 = det F` at the element's centre), `cell_mean` (EFG
+/// background cells: `J_0` = the volume average of `det F` over the cell's points), or -1 (the plain
+/// deformation gradient). Every point of a cell has the same link.
 template <int Dim>
 struct PointTable {
   std::vector<Index> offset{0};
@@ -31,6 +34,8 @@ struct PointTable {
   std::vector<Vec<Dim>> X;     ///< reference position of each point
   std::vector<Index> cell;     ///< the element or background cell the point belongs to
   std::vector<Index> fbar_point;
+  /// `fbar_point` of a point whose `J_0` is the average of `det F` over its cell (meld::use_cell_mean_fbar).
+  static constexpr Index cell_mean = -2;
   /// Test-function gradients where they differ from `dN` (Petrov-Galerkin, e.g. after the
   /// variationally consistent integration correction of EFG points); empty otherwise.
   PointMatrix<Dim> dNt;
@@ -96,6 +101,10 @@ struct PointTable {
                                 static_cast<std::size_t>(Dim * (entries - g_before)) * sizeof(double));
     if (has_test_gradients()) dNt.conservativeResize(Dim, entries);
   }
+  /// Whether any point has an F-bar link (its tangent is then unsymmetric).
+  bool has_fbar() const {
+    return std::any_of(fbar_point.begin(), fbar_point.end(), [](Index z) { return z != -1; });
+  }
   /// Drop spare capacity once the table is complete.
   void shrink() {
     N.conservativeResize(offset.back());
@@ -135,6 +144,15 @@ void add_fe_points(const Mesh<Dim, Cell>& mesh, std::span<const Index> cells, in
       table.add(rule.weights[static_cast<std::size_t>(q)] * detJ, Xe * N, e, ids, N, dN, centre);
     }
   }
+}
+
+/// The EFG zone's F-bar: points `first` .. end of `table` take `J_0` from the volume average of
+/// `det F` over the points of their cell (PointTable::cell_mean). Points of one cell must be
+/// contiguous, as add_efg_points writes them. docs/theory.md#f-bar-in-the-efg-zone.
+template <int Dim>
+void use_cell_mean_fbar(PointTable<Dim>& table, Index first = 0) {
+  MELD_ASSERT(first >= 0 && first <= table.size(), "use_cell_mean_fbar: first point out of range");
+  std::fill(table.fbar_point.begin() + first, table.fbar_point.end(), PointTable<Dim>::cell_mean);
 }
 
 }  // namespace meld

@@ -73,11 +73,12 @@ Index convert_region_to_efg(Discretisation<Dim>& d, const Box<Dim>& box) {
 /// How the integration points of a discretisation are laid out (the FE and EFG parts of
 /// HybridSolver::Params).
 struct DiscretisationParams {
-  bool fbar = false;  ///< F-bar FE points (the centre of each element gives J0)
+  bool fbar = true;  ///< F-bar FE points (the centre of each element gives J0)
   int fe_order = 2;   ///< Gauss points per direction in FE elements
   double dmax = 1.5;  ///< support size factor d_max^a of the EFG zone, d_I = dmax h_I
   int efg_order = 3;  ///< Gauss points per direction in EFG background cells
   bool vci = true;    ///< variationally consistent integration of the EFG points (meld::apply_vci)
+  bool efg_fbar = true;  ///< F-bar EFG points (the cell mean of det F gives J0, meld::use_cell_mean_fbar)
 };
 
 /// A built coupled discretisation.
@@ -113,6 +114,7 @@ class HybridDiscretisation {
         if (apply_vci<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p.efg_order, points_, round < 4))
           break;
       }
+      if (p.efg_fbar) use_cell_mean_fbar(points_, fe_only.size());
     }
     points_.shrink();
     check_essential_faces(bcs);
@@ -183,10 +185,9 @@ class HybridDiscretisation {
   /// The deformation gradient the material sees (F-bar where the point has a centre) at every
   /// integration point, embedded in 3 x 3.
   std::vector<Mat<3>> deformation_gradients(const Eigen::VectorXd& u) const {
-    std::vector<Mat<3>> F(static_cast<std::size_t>(points_.size()));
-    for (Index q = 0; q < points_.size(); ++q)
-      F[static_cast<std::size_t>(q)] =
-          embed_deformation_gradient<Dim>(material_deformation_gradient<Dim>(points_, fbar_centres(), q, u));
+    const auto Fd = material_deformation_gradients<Dim>(points_, fbar_centres(), u);
+    std::vector<Mat<3>> F(Fd.size());
+    for (std::size_t q = 0; q < Fd.size(); ++q) F[q] = embed_deformation_gradient<Dim>(Fd[q]);
     return F;
   }
   /// Reference positions of the integration points, `Dim x points`.
@@ -210,14 +211,14 @@ class HybridDiscretisation {
     pf.von_mises.resize(n);
     pf.tau.resize(static_cast<std::size_t>(n));
     std::vector<MaterialStatus> status(static_cast<std::size_t>(n), MaterialStatus::ok);
+    const auto Fs = deformation_gradients(u);
     const auto nn = static_cast<std::int64_t>(n);
 #if defined(MELD_HAVE_OPENMP)
 #pragma omp parallel for schedule(static)
 #endif
     for (std::int64_t i = 0; i < nn; ++i) {
       const auto q = static_cast<Index>(i);
-      const Mat<3> F =
-          embed_deformation_gradient<Dim>(material_deformation_gradient<Dim>(points_, fbar_centres(), q, u));
+      const Mat<3>& F = Fs[static_cast<std::size_t>(q)];
       MaterialResponse resp;
       typename Material::State s = states[static_cast<std::size_t>(q)], s2 = s;
       status[static_cast<std::size_t>(i)] = material.update(F, s, s2, resp, Tangent::skip);

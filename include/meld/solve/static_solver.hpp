@@ -113,9 +113,9 @@ class StaticSolver {
         material_(std::move(material)),
         solver_(std::move(solver)),
         params_(params) {
-    if (fbar_centres && Solver::symmetric_only)
+    if (Solver::symmetric_only && (fbar_centres || points.has_fbar()))
       raise("the F-bar tangent is unsymmetric: use an LU-type linear solver (e.g. --solver lu), not '",
-            Solver::name, "'");
+            Solver::name, "', or switch F-bar off (HybridSolver::Params fe.fbar and efg.fbar, --no-fbar)");
     dofs_.finalize();
     assembler_ = std::make_unique<Assembler<Dim>>(*points_, centres_, dofs_);
     u_.setZero(dofs_.num_dofs());
