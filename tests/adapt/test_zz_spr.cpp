@@ -226,6 +226,7 @@ Mat<3> small_strain(const Mat<Dim>& H) {
   return e;
 }
 
+// A symmetric solver: the plain discretisation (F-bar off), whose tangent is symmetric.
 template <int Dim>
 using ElasticSolver =
     meld::HybridSolver<Dim, meld::CubicSpline, meld::MaxEnt, meld::LinearElastic, meld::SimplicialLDLT>;
@@ -384,7 +385,8 @@ template <int Dim>
 std::array<Effectivity, 2> effectivity(const PapkovichNeuber<Dim>& f, int n) {
   std::array<int, Dim> div;
   div.fill(n);
-  ElasticSolver<Dim> s(make_mesh<Dim>(div, 0.0, 1), {.material = {.E = f.E, .nu = f.nu}});
+  ElasticSolver<Dim> s(make_mesh<Dim>(div, 0.0, 1),
+                       {.material = {.E = f.E, .nu = f.nu}, .fe = {.fbar = false}, .efg = {.fbar = false}});
   for (int k = 0; k < Dim; ++k)
     s.prescribe("boundary", k, [&f, k](double l, const Vec<Dim>& X) { return l * f.u(X)[k]; });
   REQUIRE(s.solve_to(1.0, 1).last.converged);
@@ -483,7 +485,8 @@ TEST_CASE("zz_recover: zero estimated error for an affine linear-elastic solutio
   const auto run = []<int Dim>(std::integral_constant<int, Dim>) {
     std::array<int, Dim> div;
     div.fill(4);
-    ElasticSolver<Dim> s(make_mesh<Dim>(div, 0.25, 31 + Dim), {.material = {.E = 200.0, .nu = 0.3}});
+    ElasticSolver<Dim> s(make_mesh<Dim>(div, 0.25, 31 + Dim),
+                         {.material = {.E = 200.0, .nu = 0.3}, .fe = {.fbar = false}, .efg = {.fbar = false}});
     Mat<Dim> G;
     Vec<Dim> c;
     for (int i = 0; i < Dim; ++i) {

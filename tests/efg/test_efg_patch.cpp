@@ -136,6 +136,7 @@ TEST_CASE("without variationally consistent integration the Gauss-integrated EFG
   typename Solver::Params p;
   p.material = {.E = 100.0, .nu = 0.3};
   CHECK_FALSE(p.efg.vci);  // off by default with a symmetric solver
+  p.fe.fbar = p.efg.fbar = false;  // the plain discretisation, whose tangent is symmetric
   Solver s(mesh, p);
   std::vector<meld::Index> all(static_cast<std::size_t>(mesh.num_cells()));
   std::iota(all.begin(), all.end(), meld::Index{0});
@@ -158,10 +159,15 @@ TEST_CASE("a symmetric solver with variationally consistent integration is refus
       meld::HybridSolver<2, meld::CubicSpline, meld::MaxEnt, meld::LinearElastic, meld::SimplicialLDLT>;
   typename Solver::Params p;
   p.efg.vci = true;
-  Solver s(mesh, p);
-  std::vector<meld::Index> cells{0, 1};
-  s.convert_to_efg(cells);
-  s.fix("boundary", 0);
-  s.fix("boundary", 1);
-  CHECK_THROWS_WITH_AS(s.solve_to(1.0, 1), doctest::Contains("unsymmetric"), meld::Error);
+  p.fe.fbar = p.efg.fbar = false;
+  for (const bool fbar : {false, true}) {
+    p.efg.fbar = fbar;  // F-bar EFG cells are refused too, naming F-bar
+    Solver s(mesh, p);
+    std::vector<meld::Index> cells{0, 1};
+    s.convert_to_efg(cells);
+    s.fix("boundary", 0);
+    s.fix("boundary", 1);
+    CHECK_THROWS_WITH_AS(s.solve_to(1.0, 1), doctest::Contains(fbar ? "F-bar" : "variationally consistent"),
+                         meld::Error);
+  }
 }

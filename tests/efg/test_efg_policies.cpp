@@ -126,6 +126,15 @@ bool interior_block(const meld::Vec<Dim>& x) {
   return ((x.array() - 0.5).abs() < 0.3).all();
 }
 
+// The symmetric bundles run the plain discretisation: F-bar (the default) has an unsymmetric tangent.
+template <class Bundle>
+typename Bundle::Params without_fbar() {
+  typename Bundle::Params p;
+  p.fe.fbar = false;
+  p.efg.fbar = false;
+  return p;
+}
+
 }  // namespace
 
 TEST_CASE("policy bundle (3, CubicSpline, MaxEnt, J2FiniteStrain, SimplicialLDLT)") {
@@ -133,7 +142,7 @@ TEST_CASE("policy bundle (3, CubicSpline, MaxEnt, J2FiniteStrain, SimplicialLDLT
       meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::SimplicialLDLT>;
   CHECK_FALSE(Bundle::Params{}.efg.vci);
   const auto all = run<3, meld::J2FiniteStrain, Bundle>(
-      3, [](const meld::Vec<3>&) { return true; }, plastic_path());
+      3, [](const meld::Vec<3>&) { return true; }, plastic_path(), without_fbar<Bundle>());
   MESSAGE("max-ent + J2 + LDLT, all-EFG: " << describe(all));
   CHECK(all.eps_p > 0.03);
   CHECK(all.asymmetry < 1e-12);
@@ -143,7 +152,7 @@ TEST_CASE("policy bundle (3, CubicSpline, MaxEnt, J2FiniteStrain, SimplicialLDLT
   // Planar interface x = 0.5: the EFG zone meets the boundary, where max-ent's weak Kronecker delta
   // makes the nodal essential conditions exact.
   const auto o = run<3, meld::J2FiniteStrain, Bundle>(
-      4, [](const meld::Vec<3>& x) { return x[0] < 0.5; }, plastic_path());
+      4, [](const meld::Vec<3>& x) { return x[0] < 0.5; }, plastic_path(), without_fbar<Bundle>());
   MESSAGE("max-ent + J2 + LDLT, planar interface: " << describe(o));
   CHECK(o.efg_cells == 32);
   CHECK(o.eps_p > 0.03);
@@ -159,7 +168,7 @@ TEST_CASE("policy bundle (3, CubicSpline, MLS, J2FiniteStrain, ConjugateGradient
   CHECK_FALSE(Bundle::Params{}.efg.vci);
   // MLS lacks the weak Kronecker delta: the EFG zone is an interior block that does not touch the
   // boundary where the essential conditions are imposed on nodal values.
-  Bundle::Params p;
+  Bundle::Params p = without_fbar<Bundle>();
   p.solver.tolerance = 1e-12;
   const auto o = run<3, meld::J2FiniteStrain, Bundle>(4, interior_block<3>, plastic_path(), p);
   MESSAGE("MLS + J2 + CG, interior EFG block: " << describe(o));
@@ -185,7 +194,7 @@ TEST_CASE("policy bundle (2, CubicSpline, MaxEnt, Hencky, SimplicialLDLT)") {
     path.push_back(F);
   }
   const auto all = run<2, meld::Hencky, Bundle>(
-      8, [](const meld::Vec<2>&) { return true; }, path);
+      8, [](const meld::Vec<2>&) { return true; }, path, without_fbar<Bundle>());
   MESSAGE("max-ent + Hencky + LDLT (2D), all-EFG: " << describe(all));
   CHECK(all.asymmetry < 1e-12);
   CHECK(all.u < 1e-5);
@@ -193,7 +202,7 @@ TEST_CASE("policy bundle (2, CubicSpline, MaxEnt, Hencky, SimplicialLDLT)") {
   CHECK(all.reaction < 1e-5);
   // Staircase interface x + y = 1.
   const auto o = run<2, meld::Hencky, Bundle>(
-      8, [](const meld::Vec<2>& x) { return x.sum() < 1.0; }, path);
+      8, [](const meld::Vec<2>& x) { return x.sum() < 1.0; }, path, without_fbar<Bundle>());
   MESSAGE("max-ent + Hencky + LDLT (2D), staircase interface: " << describe(o));
   CHECK(o.efg_cells == 28);
   CHECK(o.asymmetry < 1e-12);

@@ -127,13 +127,15 @@ TEST_CASE("RuntimeHybridSolver: auto picks the solver the run needs, and a wrong
   using Runtime = RuntimeHybridSolver<2, LinearElastic>;
   Runtime::Params p;
   p.adapt.enabled = false;
+  CHECK(p.fbar);  // locking-free by default: F-bar, whose tangent is unsymmetric
+  CHECK(Runtime(square(2), p).solver_name() == auto_linear_solver({.unsymmetric = true}));
+  p.fbar = false;
   {
     Runtime r(square(2), p);  // all FE, no F-bar, a symmetric tangent: a Cholesky-type solver
     CHECK(r.family_name() == MaxEnt<2, CubicSpline>::name);
     CHECK(r.solver_name() == auto_linear_solver({.unsymmetric = false}));
   }
   p.fbar = true;
-  CHECK(Runtime(square(2), p).solver_name() == auto_linear_solver({.unsymmetric = true}));
   p.solver = "ldlt";
   CHECK_THROWS_WITH_AS(Runtime(square(2), p), doctest::Contains("assumes a symmetric matrix"), Error);
   p.fbar = false;
