@@ -1,7 +1,7 @@
 #pragma once
 /// @file
 /// Total-Lagrangian internal force and consistent tangent over a PointTable (FE and EFG points
-/// alike), with the F-bar method of de Souza Neto, Peric, Dunca & Owen (1996): `J_0` from the
+/// alike), with the F-bar method of de Souza Neto, Peric, Dutko & Owen (1996): `J_0` from the
 /// element's centre in FE elements, from the volume average of `det F` over the cell in EFG
 /// background cells (docs/theory.md#f-bar-in-the-efg-zone).
 ///
