@@ -32,23 +32,10 @@ namespace meld {
 /// @tparam Shape the shape-function family template, `Shape<Dim, Weight>` (MaxEnt or MLS)
 /// @tparam Material a ConstitutiveModel
 /// @tparam Solver a LinearSolver
-template <int Dim, class Weight, template <int, class> class Shape, class Material,
-          class Solver = SparseLU>
+template <int Dim, class Weight, template <int, class> class Shape, class Material, class Solver = SparseLU>
 class HybridSolver {
-  static_assert(is_supported_dim<Dim>,
-                "meld::HybridSolver: Dim must be 2 or 3 (see docs/design.md#policies)");
-  static_assert(WeightFunction<Weight>,
-                "meld::HybridSolver: the Weight parameter must model meld::WeightFunction "
-                "(value, slope, Params, name; see docs/concepts.md#weightfunction)");
-  static_assert(ShapeFunctionFamily<Shape<Dim, Weight>>,
-                "meld::HybridSolver: Shape<Dim, Weight> must model meld::ShapeFunctionFamily "
-                "(e.g. meld::MaxEnt or meld::MLS; see docs/concepts.md#shapefunctionfamily)");
-  static_assert(ConstitutiveModel<Material>,
-                "meld::HybridSolver: the Material parameter must model meld::ConstitutiveModel "
-                "(e.g. meld::J2FiniteStrain; see docs/concepts.md#constitutivemodel)");
-  static_assert(LinearSolver<Solver>,
-                "meld::HybridSolver: the Solver parameter must model meld::LinearSolver "
-                "(e.g. meld::SimplicialLDLT; see docs/concepts.md#linearsolver)");
+  // One static_assert per policy, each a sentence naming its section of docs/concepts.md.
+  static_assert(detail::HybridPolicies<Dim, Weight, Shape, Material, Solver>::checked);
 
  public:
   using Family = Shape<Dim, Weight>;
@@ -85,18 +72,13 @@ class HybridSolver {
   };
 
   explicit HybridSolver(Mesh<Dim> mesh, Params params = {})
-      : params_(std::move(params)), material_(params_.material), family_(params_.shape) {
-    mesh.validate();
-    layout_ = all_fe_discretisation(std::move(mesh));
-  }
+      : HybridSolver(all_fe_discretisation(std::move(mesh)), std::move(params)) {}
   /// Start from a saved discretisation (an adaptive stage written by discretisation()).
   explicit HybridSolver(Discretisation<Dim> d, Params params = {})
-      : HybridSolver(std::move(d.mesh), std::move(params)) {
-    if (d.is_efg.size() != layout_.is_efg.size() || d.level.size() != layout_.level.size())
-      raise("HybridSolver: the discretisation needs one zone flag and one level per cell");
-    layout_.is_efg = std::move(d.is_efg);
-    layout_.level = std::move(d.level);
-  }
+      : params_(std::move(params)),
+        material_(params_.material),
+        family_(params_.shape),
+        layout_(validated_layout(std::move(d))) {}
 
   const Params& params() const { return params_; }
   const Family& family() const { return family_; }
@@ -108,20 +90,13 @@ class HybridSolver {
   Index num_nodes() const { return mesh().num_nodes(); }
   Index num_efg_cells() const { return count_efg_cells(discretisation()); }
   Index num_fe_cells() const { return mesh().num_cells() - num_efg_cells(); }
-  std::vector<Zone> zones() const {
-    std::vector<Zone> z;
-    for (char f : discretisation().is_efg) z.push_back(f ? Zone::efg : Zone::fe);
-    return z;
-  }
+  std::vector<Zone> zones() const { return cell_zones(discretisation()); }
   const std::vector<int>& levels() const { return discretisation().level; }
 
   /// Make the given cells EFG background cells (same nodes, same DOFs). Before build().
   void convert_to_efg(std::span<const Index> cells) {
     unbuilt("convert_to_efg");
-    for (Index c : cells) {
-      if (c < 0 || c >= mesh().num_cells()) raise("convert_to_efg: cell ", c, " does not exist");
-      layout_.is_efg[static_cast<std::size_t>(c)] = 1;
-    }
+    meld::convert_to_efg(layout_, cells);
   }
   /// Make every cell whose centroid lies in `box` an EFG background cell; returns how many.
   Index convert_region_to_efg(const Box<Dim>& box) {
@@ -135,11 +110,11 @@ class HybridSolver {
   void prescribe(const std::string& node_set, int component, double amplitude) {
     prescribe({node_set, component, amplitude});
   }
+  /// A condition as plain data, or every condition of a list (e.g. a problem definition's).
   void prescribe(const BoundaryCondition& bc) {
-    const double a = bc.amplitude;
-    prescribe(bc.node_set, bc.component, [a](double lambda, const Vec<Dim>&) { return lambda * a; });
+    unbuilt("boundary conditions");
+    bcs_.push_back(dirichlet_condition(mesh(), bc));
   }
-  /// Every condition of a list (plain data, e.g. a problem definition's).
   void prescribe(std::span<const BoundaryCondition> bcs) {
     for (const auto& bc : bcs) prescribe(bc);
   }
@@ -147,9 +122,7 @@ class HybridSolver {
   void prescribe(const std::string& node_set, int component,
                  std::function<double(double, const Vec<Dim>&)> value) {
     unbuilt("boundary conditions");
-    if (component < 0 || component >= Dim)
-      raise("boundary condition on '", node_set, "': component ", component, " does not exist in ", Dim, "D");
-    bcs_.push_back({node_set, mesh().node_set(node_set), component, std::move(value)});
+    bcs_.push_back(dirichlet_condition(mesh(), node_set, component, std::move(value)));
   }
 
   /// Build the discretisation (tables, supports, sparsity pattern) and its Newton engine. Zones and
@@ -192,13 +165,12 @@ class HybridSolver {
   /// The incremental energy-norm error of the last step (from the state at its start to now),
   /// per cell, with the marking of DESIGN.md section 7.
   ErrorEstimate estimate_error() const {
-    const auto t0 = std::chrono::steady_clock::now();
     const Stage& s = stage("estimate_error");
-    auto est = s.discretisation().estimate_step_error(
-        material_, s.step_start_displacement(), s.engine().displacement(),
-        std::span<const State>(s.engine().states()), params_.adapt.error);
-    timings_.estimation += seconds_since(t0);
-    return est;
+    return detail::timed(timings_.phases.estimation, [&] {
+      return s.discretisation().estimate_step_error(material_, s.step_start_displacement(),
+                                                    s.engine().displacement(), s.engine().states(),
+                                                    params_.adapt.error);
+    });
   }
 
   /// Change the discretisation as `est` marks it (FE elements -> EFG cells, EFG cells refined,
@@ -209,39 +181,29 @@ class HybridSolver {
     if (!stage_) build();
     AdaptReport rep;
     if (est.marked.empty()) return rep;
-    auto t0 = std::chrono::steady_clock::now();
-    auto layout = plan_adaptation<Dim>(stage_->discretisation().layout(), est, params_.adapt.limits, rep);
-    timings_.refinement += seconds_since(t0);
+    auto layout = detail::timed(timings_.phases.refinement, [&] {
+      return plan_adaptation<Dim>(stage_->discretisation().layout(), est, params_.adapt.limits, rep);
+    });
     if (!rep.changed) return rep;
     std::unique_ptr<Stage> next;
     try {
-      t0 = std::chrono::steady_clock::now();
-      const bool resolve = params_.adapt.after == AfterAdaptation::resolve;
-      const CarriedFields<Dim, Stage> carried(*stage_, layout.mesh.nodes, !resolve);
-      timings_.transfer += seconds_since(t0);
+      const bool with_end = params_.adapt.after != AfterAdaptation::resolve;
+      const auto carried = detail::timed(timings_.phases.transfer, [&] {
+        return CarriedFields<Dim, Stage>(*stage_, layout.mesh.nodes, with_end);
+      });
       next = make_stage(std::move(layout), stage_->engine().newton_params());
-      settle(*next, carried, material_, params_.adapt.after, step, rep, timings_.transfer);
+      settle(*next, carried, material_, params_.adapt.after, step, rep, timings_.phases.transfer);
     } catch (const Error& e) {
-      if (next) retire(*next);
-      AdaptReport rejected;
-      rejected.rejected = true;
-      rejected.failure = e.what();
-      rejected.skipped = static_cast<Index>(est.marked.size());
-      return rejected;
+      if (next) timings_.retire(next->engine());
+      return rejected_adaptation(est, e);
     }
-    retire(*stage_);
+    timings_.retire(stage_->engine());
     stage_ = std::move(next);
     return rep;
   }
 
   /// Wall-clock split of the run so far.
-  HybridTimings timings() const {
-    HybridTimings t = timings_;
-    t.assembly = carried_.assembly;
-    t.linear = carried_.linear;
-    if (stage_) add_engine_time(t, stage_->engine());
-    return t;
-  }
+  HybridTimings timings() const { return timings_.total(stage_ ? &stage_->engine() : nullptr); }
 
   double load_factor() const { return stage_ ? stage_->engine().load_factor() : 0.0; }
   /// Nodal displacements, full DOF vector (node * Dim + k).
@@ -278,53 +240,40 @@ class HybridSolver {
   }
   /// Effective plastic strain, von Mises stress and Kirchhoff stress at every integration point.
   PointFields point_fields() const {
-    return built_discretisation().point_fields(material_, displacement(), std::span<const State>(states()));
+    return built_discretisation().point_fields(material_, displacement(), states());
   }
   /// Volume averages over each cell of its integration points' effective plastic strain (row 0)
   /// and von Mises stress (row 1), 2 x cells.
-  Eigen::MatrixXd cell_fields() const { return point_averages(false).second; }
+  Eigen::MatrixXd cell_fields() const {
+    return built_discretisation().field_averages(material_, displacement(), states(), false).second;
+  }
   /// The fields the VTU output writes (io::write_solution_vtu).
   io::SolutionFields<Dim> solution_fields() const {
-    auto [nodes, cells] = point_averages(true);
-    return {nodal_displacements(), std::move(nodes), std::move(cells)};
+    return built_discretisation().solution_fields(material_, displacement(), states());
   }
   void write_vtu(const std::filesystem::path& path) const {
     io::write_solution_vtu<Dim>(path, discretisation(), solution_fields());
   }
 
  private:
-  std::pair<Eigen::MatrixXd, Eigen::MatrixXd> point_averages(bool at_nodes) const {
-    const auto pf = point_fields();
-    Eigen::MatrixXd v(2, pf.eps_p.size());
-    v.row(0) = pf.eps_p.transpose();
-    v.row(1) = pf.von_mises.transpose();
-    return built_discretisation().averages(v, at_nodes);
-  }
-
   std::unique_ptr<Stage> make_stage(Discretisation<Dim> layout, const NewtonParams& newton) {
     const auto t0 = std::chrono::steady_clock::now();
     const bool has_efg = count_efg_cells(layout) > 0;
     if (Solver::symmetric_only && (params_.fe.fbar || (has_efg && params_.efg.fbar)))
-      raise("F-bar (on by default) makes the tangent unsymmetric: use an LU-type solver (e.g. meld::SparseLU, "
-            "--solver lu) or set params.fe.fbar and params.efg.fbar = false (--no-fbar), not '",
-            Solver::name, "'");
+      raise(
+          "F-bar (on by default) makes the tangent unsymmetric: use an LU-type solver (e.g. meld::SparseLU, "
+          "--solver lu) or set params.fe.fbar and params.efg.fbar = false (--no-fbar), not '",
+          Solver::name, "'");
     if (has_efg && params_.efg.vci && Solver::symmetric_only)
       raise(
           "variationally consistent integration makes the EFG tangent unsymmetric: use an LU-type solver "
           "(e.g. meld::SparseLU, --solver lu) or set params.efg.vci = false, not '",
           Solver::name, "'");
     const DiscretisationParams dp{params_.fe.fbar,         params_.fe.gauss_order, params_.efg.dmax,
-                                  params_.efg.gauss_order, params_.efg.vci,      params_.efg.fbar};
+                                  params_.efg.gauss_order, params_.efg.vci,        params_.efg.fbar};
     auto s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton);
-    timings_.tables += seconds_since(t0);
+    timings_.phases.tables += detail::seconds_since(t0);
     return s;
-  }
-
-  // The assembly and solver time of an engine that is replaced or dropped counts in the run's.
-  void retire(const Stage& s) { add_engine_time(carried_, s.engine()); }
-  static void add_engine_time(HybridTimings& t, const Engine& e) {
-    t.assembly += e.timings().assembly;
-    t.linear += e.timings().factorization + e.timings().solve;
   }
 
   const Stage& stage(const char* what) const {
@@ -336,9 +285,6 @@ class HybridSolver {
     if (stage_)
       raise(what, ": the discretisation is fixed once it has been built (build() or the first step)");
   }
-  static double seconds_since(std::chrono::steady_clock::time_point t0) {
-    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  }
 
   Params params_;
   Material material_;
@@ -346,8 +292,7 @@ class HybridSolver {
   Discretisation<Dim> layout_;       // until build(); then the stage's
   std::vector<Dirichlet<Dim>> bcs_;  // the conditions (node ids of the first mesh)
   std::unique_ptr<Stage> stage_;
-  mutable HybridTimings timings_;  // tables, estimation, refinement, transfer
-  HybridTimings carried_;          // assembly and solver time of retired engines
+  mutable RunTimings timings_;
 };
 
 }  // namespace meld

@@ -20,8 +20,10 @@
 #include <meld/solve/linear_solvers.hpp>
 
 #include <algorithm>
+#include <chrono>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 namespace meld {
@@ -82,6 +84,51 @@ struct HybridTimings {
   double transfer = 0.0;    ///< history and displacement transfer
 };
 
+namespace detail {
+/// Seconds from `t0` to now (steady clock).
+inline double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+/// Run `f` and add its wall-clock seconds to `seconds` (nothing if it raises); returns what `f` returns.
+template <class F>
+auto timed(double& seconds, F&& f) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto result = std::forward<F>(f)();
+  seconds += seconds_since(t0);
+  return result;
+}
+}  // namespace detail
+
+/// The bookkeeping behind HybridSolver::timings(): the phases the solver times itself (tables,
+/// estimation, refinement, transfer) and the assembly and solver time of the Newton engines of the
+/// stages it has dropped (replaced by the next stage, or rejected with it).
+struct RunTimings {
+  HybridTimings phases;   ///< tables, estimation, refinement, transfer
+  HybridTimings retired;  ///< assembly and linear: the dropped engines'
+
+  /// Count the assembly and solver time of the engine of a stage that is dropped.
+  template <class Engine>
+  void retire(const Engine& e) {
+    add_engine_time(retired, e);
+  }
+  /// The run so far, with `current` the engine of the stage in use (nullptr: none yet).
+  template <class Engine>
+  HybridTimings total(const Engine* current) const {
+    HybridTimings t = phases;
+    t.assembly = retired.assembly;
+    t.linear = retired.linear;
+    if (current) add_engine_time(t, *current);
+    return t;
+  }
+
+ private:
+  template <class Engine>
+  static void add_engine_time(HybridTimings& t, const Engine& e) {
+    t.assembly += e.timings().assembly;
+    t.linear += e.timings().factorization + e.timings().solve;
+  }
+};
+
 /// Add the counts of a further adaptation round `a` to `total` (the last round's transfer report,
 /// Newton history and failure messages are kept).
 inline AdaptReport& operator+=(AdaptReport& total, const AdaptReport& a) {
@@ -105,6 +152,16 @@ inline AdaptReport& operator+=(AdaptReport& total, const AdaptReport& a) {
     total.failure = a.failure;
   }
   return total;
+}
+
+/// The report of an adaptation that failed with `e` and was dropped (the current stage is kept):
+/// `rejected`, the reason, and every cell `est` marked counted as skipped.
+inline AdaptReport rejected_adaptation(const ErrorEstimate& est, const Error& e) {
+  AdaptReport r;
+  r.rejected = true;
+  r.failure = e.what();
+  r.skipped = static_cast<Index>(est.marked.size());
+  return r;
 }
 
 /// The layout after the changes `est` marks: marked FE elements become EFG cells, marked EFG cells

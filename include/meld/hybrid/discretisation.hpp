@@ -15,6 +15,7 @@
 #include <meld/efg/efg_zone.hpp>
 #include <meld/geometry/box.hpp>
 #include <meld/io/discretisation.hpp>
+#include <meld/io/solution_vtu.hpp>
 #include <meld/material/kinematics.hpp>
 #include <meld/material/stress_measures.hpp>
 #include <meld/mesh/locate.hpp>
@@ -51,10 +52,39 @@ Discretisation<Dim> all_fe_discretisation(Mesh<Dim> mesh) {
   return {std::move(mesh), std::vector<char>(nc, 0), std::vector<int>(nc, 0)};
 }
 
+/// `d` once checked: its mesh valid (Mesh::validate), one zone flag and one level per cell.
+/// Raises meld::Error otherwise.
+template <int Dim>
+Discretisation<Dim> validated_layout(Discretisation<Dim> d) {
+  d.mesh.validate();
+  const auto nc = static_cast<std::size_t>(d.mesh.num_cells());
+  if (d.is_efg.size() != nc || d.level.size() != nc)
+    raise("HybridSolver: the discretisation needs one zone flag and one level per cell");
+  return d;
+}
+
 /// How many cells of `d` are EFG background cells.
 template <int Dim>
 Index count_efg_cells(const Discretisation<Dim>& d) {
   return static_cast<Index>(std::count(d.is_efg.begin(), d.is_efg.end(), char(1)));
+}
+
+/// The zone of every cell of `d`.
+template <int Dim>
+std::vector<Zone> cell_zones(const Discretisation<Dim>& d) {
+  std::vector<Zone> z;
+  for (char f : d.is_efg) z.push_back(f ? Zone::efg : Zone::fe);
+  return z;
+}
+
+/// Make the cells `cells` of `d` EFG background cells (same nodes, same DOFs). Raises meld::Error
+/// naming a cell that does not exist.
+template <int Dim>
+void convert_to_efg(Discretisation<Dim>& d, std::span<const Index> cells) {
+  for (Index c : cells) {
+    if (c < 0 || c >= d.mesh.num_cells()) raise("convert_to_efg: cell ", c, " does not exist");
+    d.is_efg[static_cast<std::size_t>(c)] = 1;
+  }
 }
 
 /// Make every cell of `d` whose centroid lies in `box` an EFG background cell (same nodes, same
@@ -73,11 +103,11 @@ Index convert_region_to_efg(Discretisation<Dim>& d, const Box<Dim>& box) {
 /// How the integration points of a discretisation are laid out (the FE and EFG parts of
 /// HybridSolver::Params).
 struct DiscretisationParams {
-  bool fbar = true;  ///< F-bar FE points (the centre of each element gives J0)
-  int fe_order = 2;   ///< Gauss points per direction in FE elements
-  double dmax = 1.5;  ///< support size factor d_max^a of the EFG zone, d_I = dmax h_I
-  int efg_order = 3;  ///< Gauss points per direction in EFG background cells
-  bool vci = true;    ///< variationally consistent integration of the EFG points (meld::apply_vci)
+  bool fbar = true;      ///< F-bar FE points (the centre of each element gives J0)
+  int fe_order = 2;      ///< Gauss points per direction in FE elements
+  double dmax = 1.5;     ///< support size factor d_max^a of the EFG zone, d_I = dmax h_I
+  int efg_order = 3;     ///< Gauss points per direction in EFG background cells
+  bool vci = true;       ///< variationally consistent integration of the EFG points (meld::apply_vci)
   bool efg_fbar = true;  ///< F-bar EFG points (the cell mean of det F gives J0, meld::use_cell_mean_fbar)
 };
 
@@ -280,6 +310,28 @@ class HybridDiscretisation {
     for (Index I = 0; I < nn; ++I) node.col(I) /= std::max(node_w[I], 1e-300);
     for (Index c = 0; c < nc; ++c) cell.col(c) /= std::max(cell_w[c], 1e-300);
     return {std::move(node), std::move(cell)};
+  }
+
+  /// Effective plastic strain (row 0) and von Mises stress (row 1) of the state (`u`, `states`)
+  /// (point_fields) averaged over each cell and, when `at_nodes`, to the nodes (averages).
+  template <ConstitutiveModel Material>
+  std::pair<Eigen::MatrixXd, Eigen::MatrixXd> field_averages(const Material& material,
+                                                             const Eigen::VectorXd& u,
+                                                             std::span<const typename Material::State> states,
+                                                             bool at_nodes) const {
+    const auto pf = point_fields(material, u, states);
+    Eigen::MatrixXd v(2, pf.eps_p.size());
+    v.row(0) = pf.eps_p.transpose();
+    v.row(1) = pf.von_mises.transpose();
+    return averages(v, at_nodes);
+  }
+  /// The fields the VTU output of the state (`u`, `states`) writes (io::write_solution_vtu): the
+  /// displacement at every node (field_at_nodes) and the field_averages at the nodes and cells.
+  template <ConstitutiveModel Material>
+  io::SolutionFields<Dim> solution_fields(const Material& material, const Eigen::VectorXd& u,
+                                          std::span<const typename Material::State> states) const {
+    auto [nodes, cells] = field_averages(material, u, states, true);
+    return {field_at_nodes(u), std::move(nodes), std::move(cells)};
   }
 
   /// Nodal parameters whose approximation passes through `values` (the displacement at every node,

@@ -11,12 +11,45 @@
 #include <meld/solve/static_solver.hpp>
 
 #include <chrono>
+#include <functional>
 #include <span>
 #include <string>
 #include <utility>
 #include <vector>
 
 namespace meld {
+
+namespace detail {
+
+/// What meld::HybridSolver requires of its policies, one static_assert per policy whose message
+/// reads as a sentence and names the section of docs/concepts.md (tests/failtest/ checks each).
+/// HybridSolver asserts `checked`, so they fire when the class is completed, before any member
+/// that would call a missing function is instantiated.
+template <int Dim, class Weight, template <int, class> class Shape, class Material, class Solver>
+struct HybridPolicies {
+  static_assert(is_supported_dim<Dim>,
+                "meld::HybridSolver: Dim must be 2 or 3 (see docs/design.md#policies)");
+  static_assert(WeightFunction<Weight>,
+                "meld::HybridSolver: the Weight parameter must model meld::WeightFunction "
+                "(value, slope, Params, name; see docs/concepts.md#weightfunction)");
+  static_assert(ShapeFunctionFamily<Shape<Dim, Weight>>,
+                "meld::HybridSolver: Shape<Dim, Weight> must model meld::ShapeFunctionFamily "
+                "(e.g. meld::MaxEnt or meld::MLS; see docs/concepts.md#shapefunctionfamily)");
+  static_assert(ConstitutiveModel<Material>,
+                "meld::HybridSolver: the Material parameter must model meld::ConstitutiveModel "
+                "(e.g. meld::J2FiniteStrain; see docs/concepts.md#constitutivemodel)");
+  // An adaptation transfers the history; half a hook would be ignored there without a word.
+  static_assert(!partial_spatial_history_transfer<Material>,
+                "meld::HybridSolver: the Material declares pack_spatial or unpack_spatial but does not model "
+                "meld::SpatialHistoryTransfer: it needs both members, with the signatures of "
+                "docs/concepts.md#spatialhistorytransfer (or neither, for the referential transfer)");
+  static_assert(LinearSolver<Solver>,
+                "meld::HybridSolver: the Solver parameter must model meld::LinearSolver "
+                "(e.g. meld::SparseLU; see docs/concepts.md#linearsolver)");
+  static constexpr bool checked = true;
+};
+
+}  // namespace detail
 
 /// A boundary condition in terms of a node set (plain data): `u_k = amplitude * lambda` on the
 /// nodes of `node_set` at load factor `lambda` (amplitude 0: the DOFs are fixed). For values that
@@ -26,6 +59,23 @@ struct BoundaryCondition {
   int component = 0;
   double amplitude = 0.0;
 };
+
+/// The condition `u_k = value(lambda, X)` on the nodes of node set `node_set` of `mesh`. Raises
+/// meld::Error for a component that does not exist in Dim dimensions or a set the mesh lacks.
+template <int Dim>
+Dirichlet<Dim> dirichlet_condition(const Mesh<Dim>& mesh, const std::string& node_set, int component,
+                                   std::function<double(double, const Vec<Dim>&)> value) {
+  if (component < 0 || component >= Dim)
+    raise("boundary condition on '", node_set, "': component ", component, " does not exist in ", Dim, "D");
+  return {node_set, mesh.node_set(node_set), component, std::move(value)};
+}
+/// The plain-data condition `bc` on `mesh`: `u_k = lambda * amplitude`.
+template <int Dim>
+Dirichlet<Dim> dirichlet_condition(const Mesh<Dim>& mesh, const BoundaryCondition& bc) {
+  const double a = bc.amplitude;
+  return dirichlet_condition<Dim>(mesh, bc.node_set, bc.component,
+                                  [a](double lambda, const Vec<Dim>&) { return lambda * a; });
+}
 
 /// A stage: discretisation + engine + start of the current step. Not copyable or movable (the
 /// engine holds pointers into the discretisation's tables); held by std::unique_ptr.
