@@ -135,7 +135,7 @@ TEST_CASE("Timoshenko cantilever on quad4 (plane strain): L2 rate 2 and energy r
     CHECK(r_en[i] > 0.5);
   }
   CHECK(r_l2.back() == doctest::Approx(2.0).epsilon(0.05));
-  CHECK(r_en.back() == doctest::Approx(1.0).epsilon(0.05));
+  CHECK_MESSAGE(std::abs(r_en.back() - 1.0) < 0.05, "r_en.back() = " << r_en.back());
 }
 
 TEST_CASE("Timoshenko cantilever on a hex8 slab: rates 2 and 1, and exactly the quad4 errors") {
@@ -158,5 +158,5 @@ TEST_CASE("Timoshenko cantilever on a hex8 slab: rates 2 and 1, and exactly the 
           << meld_test::join(l2) << "; rates " << meld_test::join(r_l2) << "; energy errors "
           << meld_test::join(en) << "; rates " << meld_test::join(r_en));
   CHECK(r_l2.back() == doctest::Approx(2.0).epsilon(0.08));
-  CHECK(r_en.back() == doctest::Approx(1.0).epsilon(0.08));
+  CHECK_MESSAGE(std::abs(r_en.back() - 1.0) < 0.08, "r_en.back() = " << r_en.back());
 }

@@ -68,7 +68,7 @@ TEST_CASE("strip footing on a von Mises slab (F-bar): limit pressure within 5% o
                       << " b (" << iterations << " Newton iterations, " << cutbacks
                       << " cut-backs): q / c = " << meld_test::join(q, 4));
   MESSAGE("limit pressure q / ((2 + pi) c) = " << q.back() / prandtl);
-  CHECK(q.back() / prandtl == doctest::Approx(1.0).epsilon(0.05));
+  CHECK_MESSAGE(std::abs(q.back() / prandtl - 1.0) < 0.05, "q.back() / prandtl = " << q.back() / prandtl);
   // The curve rises to the limit and flattens there: the last quarter of the settlement adds little.
   CHECK(q.front() < 0.9 * prandtl);
   CHECK(q.back() / q[q.size() - 2] - 1.0 < 0.01);

@@ -71,8 +71,8 @@ TEST_CASE("thick-walled cylinder (plane strain, quad4, F-bar): fully plastic pre
                                             4));
   MESSAGE("fully plastic: p / p_limit = " << p.back() / p_limit << " (reference radii), Cauchy p / p_limit = "
                                           << p.back() * a / a_now / p_limit_now << " (current radii)");
-  CHECK(p.front() / p_lame == doctest::Approx(1.0).epsilon(0.01));
-  CHECK(p.back() / p_limit == doctest::Approx(1.0).epsilon(0.03));
+  CHECK_MESSAGE(std::abs(p.front() / p_lame - 1.0) < 0.01, "p.front() / p_lame = " << p.front() / p_lame);
+  CHECK_MESSAGE(std::abs(p.back() / p_limit - 1.0) < 0.03, "p.back() / p_limit = " << p.back() / p_limit);
   // The response has flattened onto the limit.
   CHECK(std::abs(p.back() / p[3 * steps / 4 - 1] - 1.0) < 0.01);
 }
