@@ -192,7 +192,8 @@ class HybridSolver {
         return CarriedFields<Dim, Stage>(*stage_, layout.mesh.nodes, with_end);
       });
       next = make_stage(std::move(layout), stage_->engine().newton_params());
-      settle(*next, carried, material_, params_.adapt.after, step, rep, timings_.phases.transfer);
+      settle(*next, carried, material_, params_.adapt.after, params_.adapt.transfer, step, rep,
+             timings_.phases.transfer);
     } catch (const Error& e) {
       if (next) timings_.retire(next->engine());
       return rejected_adaptation(est, e);

@@ -227,3 +227,46 @@ TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first an
         CHECK(x[1] < 0.9);
       }
 }
+
+TEST_CASE("adaptive: where the material stays elastic, the transferred state is the new discretisation's own") {
+  // J2 with a yield stress never reached: an elastic body has no memory, so after a refinement the
+  // equilibrium at the same load must be the solution of the refined discretisation solved from
+  // scratch. The referential transfer (the default) carries C_p^{-1} = I exactly; the spatial one
+  // carries the old discretisation's strain and turns the difference into plastic strain.
+  using Solver = HybridSolver<3, CubicSpline, MaxEnt, J2FiniteStrain, SparseLU>;
+  const auto mesh = box_mesh<3>(Vec<3>::Zero(), Vec<3>(2.0, 1.0, 1.0), {4, 2, 2});
+  auto setup = [](Solver& s) {
+    for (int k = 0; k < 3; ++k) s.fix("xmin", k);
+    s.fix("xmax", 0);
+    s.fix("xmax", 2);
+    s.prescribe("xmax", 1, 0.02);  // a shear load: the strain varies across the cells
+  };
+  auto deviation = [&](HistoryTransfer how) {
+    Solver::Params p;
+    p.material = {.E = 1000.0, .nu = 0.3, .sigma_y = 1.0e9};
+    p.adapt.enabled = false;
+    p.adapt.transfer = how;
+    Solver s(mesh, p);
+    std::vector<Index> all(static_cast<std::size_t>(mesh.num_cells()));
+    for (Index c = 0; c < mesh.num_cells(); ++c) all[static_cast<std::size_t>(c)] = c;
+    s.convert_to_efg(all);
+    setup(s);
+    REQUIRE(s.solve_to(1.0, 1).last.converged);
+    std::vector<Index> half;
+    for (Index c = 0; c < mesh.num_cells(); ++c)
+      if (mesh.centroid(c)[0] < 1.0) half.push_back(c);
+    const auto rep = s.adapt(marking(mesh.num_cells(), half), 1);
+    REQUIRE(rep.refined == static_cast<Index>(half.size()));
+    REQUIRE_FALSE(rep.rejected);
+    Solver fresh(s.discretisation(), p);
+    setup(fresh);
+    REQUIRE(fresh.solve_to(1.0, 1).last.converged);
+    const double r = s.reaction("xmax")[1], r_fresh = fresh.reaction("xmax")[1];
+    const double du = (s.displacement() - fresh.displacement()).norm() / fresh.displacement().norm();
+    MESSAGE(s.num_nodes(), " nodes after refining ", half.size(), " of ", mesh.num_cells(),
+            " EFG cells: reaction ", r, " against ", r_fresh, " solved from scratch, |du| / |u| = ", du);
+    return std::max(std::abs(r / r_fresh - 1.0), du);
+  };
+  CHECK(deviation(HistoryTransfer::referential) < 1e-8);
+  CHECK(deviation(HistoryTransfer::spatial) > 1e-4);  // what the default avoids
+}

@@ -34,12 +34,27 @@ enum class AfterAdaptation {
   resolve,      ///< transfer the state of the start of the step and solve the step again
 };
 
+/// How the history variables reach the integration points of a new discretisation (DESIGN 8).
+enum class HistoryTransfer {
+  /// The internal variables themselves (for J2: the plastic metric `C_p^{-1}` and `eps_p`) by MLS
+  /// in the reference configuration; the stress follows from the new deformation gradient. Where
+  /// the material is elastic the new state is exactly the one the new discretisation would have
+  /// reached on its own (docs/theory.md#3-transfer-and-equilibrium).
+  referential,
+  /// The spatial elastic strain (so the deviatoric stress) by MLS, with the plastic metric
+  /// recomputed from the new deformation gradient (meld::SpatialHistoryTransfer): the stress field
+  /// is carried over, and the difference between the old and the new discretisation's strain becomes
+  /// plastic strain, even where the material never yielded.
+  spatial,
+};
+
 /// The adaptive loop's parameters (HybridSolver::Params::adapt).
 struct AdaptParams {
   bool enabled = true;  ///< advance() estimates, marks, converts and refines after each step
   ErrorParams error{};  ///< eta_bar (25 %), d_max^p (1.1), recovery and fit options
   RefinementLimits limits{};
   AfterAdaptation after = AfterAdaptation::equilibrate;
+  HistoryTransfer transfer = HistoryTransfer::referential;
   /// Adaptation rounds per step (each: estimate, adapt, equilibrium); 1 as in DESIGN.md 1.
   int rounds = 1;
 };
@@ -228,7 +243,7 @@ struct CarriedFields {
 /// too. `transfer_seconds` accumulates the time of the transfers.
 template <int Dim, class Stage, class Material>
 void settle(Stage& s, const CarriedFields<Dim, Stage>& c, const Material& material, AfterAdaptation after,
-            int step, AdaptReport& rep, double& transfer_seconds) {
+            HistoryTransfer how, int step, AdaptReport& rep, double& transfer_seconds) {
   // The collocation system is small and unsymmetric; Eigen's SparseLU solves it for every bundle,
   // so the transferred state does not depend on the analysis' linear solver.
   using Collocation = SparseLU;
@@ -252,9 +267,12 @@ void settle(Stage& s, const CarriedFields<Dim, Stage>& c, const Material& materi
                       const std::vector<Mat<3>>& F_old) {
     lap();
     const std::vector<Mat<3>> F = d.deformation_gradients(u_new);
-    auto states = transfer_history<Dim>(material, c.X, std::span<const typename Stage::State>(old_states),
-                                        std::span<const Mat<3>>(F_old), new_X, std::span<const Mat<3>>(F),
-                                        1e-10 * size, &rep.transfer);
+    const auto old = std::span<const typename Stage::State>(old_states);
+    auto states = how == HistoryTransfer::spatial
+                      ? transfer_history<Dim>(material, c.X, old, std::span<const Mat<3>>(F_old), new_X,
+                                              std::span<const Mat<3>>(F), 1e-10 * size, &rep.transfer)
+                      : transfer_history<Dim>(material, c.X, old, new_X, std::span<const Mat<3>>(F),
+                                              1e-10 * size, &rep.transfer);
     transfer_seconds += lap();
     return states;
   };
