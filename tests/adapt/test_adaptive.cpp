@@ -231,8 +231,9 @@ TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first an
 TEST_CASE("adaptive: where the material stays elastic, the transferred state is the new discretisation's own") {
   // J2 with a yield stress never reached: an elastic body has no memory, so after a refinement the
   // equilibrium at the same load must be the solution of the refined discretisation solved from
-  // scratch. The referential transfer (the default) carries C_p^{-1} = I exactly; the spatial one
-  // carries the old discretisation's strain and turns the difference into plastic strain.
+  // scratch. Both transfers carry C_p^{-1} = I exactly where no point has yielded; before, the
+  // spatial one (the default) carried the old discretisation's strain there and froze the
+  // difference in as plastic strain (0.9 % in the reaction, 1.9 % in u).
   using Solver = HybridSolver<3, CubicSpline, MaxEnt, J2FiniteStrain, SparseLU>;
   const auto mesh = box_mesh<3>(Vec<3>::Zero(), Vec<3>(2.0, 1.0, 1.0), {4, 2, 2});
   auto setup = [](Solver& s) {
@@ -267,6 +268,7 @@ TEST_CASE("adaptive: where the material stays elastic, the transferred state is 
             " EFG cells: reaction ", r, " against ", r_fresh, " solved from scratch, |du| / |u| = ", du);
     return std::max(std::abs(r / r_fresh - 1.0), du);
   };
+  CHECK(Solver::Params{}.adapt.transfer == HistoryTransfer::spatial);
+  CHECK(deviation(HistoryTransfer::spatial) < 1e-8);
   CHECK(deviation(HistoryTransfer::referential) < 1e-8);
-  CHECK(deviation(HistoryTransfer::spatial) > 1e-4);  // what the default avoids
 }

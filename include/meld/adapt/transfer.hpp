@@ -145,6 +145,7 @@ struct TransferReport {
   Index fitted = 0;     ///< states fitted by MLS
   Index nearest = 0;    ///< MLS singular everywhere: the nearest old point's state
   Index projected = 0;  ///< fitted states changed by project_to_yield_surface (regularised or returned)
+  Index spatial = 0;    ///< fitted states rebuilt from the spatial elastic strain (plastic neighbourhoods)
 };
 
 namespace detail {
@@ -170,17 +171,21 @@ std::vector<typename Material::State> transfer_history(const Material& material,
               "transfer_history: one old F per old point");
   constexpr bool can_spatial = SpatialHistoryTransfer<Material>;
   const bool spatial = can_spatial && F_old != nullptr;
-  Eigen::MatrixXd packed(old_X.cols(), m);
+  // Spatial packing where asked for, and the referential one beside it: a new point whose fitted
+  // referential state has no plastic strain lies where the old material stayed elastic, and keeps
+  // the referential state (the stress then follows the new F, as a body without memory must).
+  const int cols = spatial ? 2 * m : m;
+  Eigen::MatrixXd packed(old_X.cols(), cols);
   for (Index q = 0; q < old_X.cols(); ++q) {
-    std::array<double, m> v;
+    const auto& sq = old_states[static_cast<std::size_t>(q)];
+    const std::array<double, m> r = Material::pack(sq);
+    for (int j = 0; j < m; ++j) packed(q, j) = r[static_cast<std::size_t>(j)];
     if constexpr (can_spatial) {
-      v = spatial ? material.pack_spatial((*F_old)[static_cast<std::size_t>(q)],
-                                          old_states[static_cast<std::size_t>(q)])
-                  : Material::pack(old_states[static_cast<std::size_t>(q)]);
-    } else {
-      v = Material::pack(old_states[static_cast<std::size_t>(q)]);
+      if (spatial) {
+        const std::array<double, m> v = material.pack_spatial((*F_old)[static_cast<std::size_t>(q)], sq);
+        for (int j = 0; j < m; ++j) packed(q, m + j) = v[static_cast<std::size_t>(j)];
+      }
     }
-    for (int j = 0; j < m; ++j) packed(q, j) = v[static_cast<std::size_t>(j)];
   }
   const PointCloudFit<Dim> fit(old_X, fit_params);
   std::vector<FitKind> kinds;
@@ -202,13 +207,18 @@ std::vector<typename Material::State> transfer_history(const Material& material,
       }
     }
     (kinds[static_cast<std::size_t>(q)] == FitKind::nearest ? rep.nearest : rep.fitted) += 1;
-    std::array<double, m> v;
-    for (int j = 0; j < m; ++j) v[static_cast<std::size_t>(j)] = fitted(q, j);
+    std::array<double, m> r;
+    for (int j = 0; j < m; ++j) r[static_cast<std::size_t>(j)] = fitted(q, j);
+    s = Material::unpack(r);
     MaterialStatus st = MaterialStatus::ok;
     if constexpr (can_spatial) {
-      if (spatial) st = material.unpack_spatial(F, v, s);
+      if (spatial && Material::effective_plastic_strain(s) > 0.0) {
+        std::array<double, m> v;
+        for (int j = 0; j < m; ++j) v[static_cast<std::size_t>(j)] = fitted(q, m + j);
+        st = material.unpack_spatial(F, v, s);
+        ++rep.spatial;
+      }
     }
-    if (!spatial) s = Material::unpack(v);
     const State before = s;
     if (st == MaterialStatus::ok) st = material.project_to_yield_surface(F, s);
     if (st != MaterialStatus::ok)
@@ -260,7 +270,10 @@ std::vector<typename Material::State> transfer_history(const Material& material,
 /// stress. Where the material models meld::SpatialHistoryTransfer (J2FiniteStrain: the spatial
 /// elastic log strain and `eps_p`), the state is packed by `pack_spatial` as it is seen at the old
 /// deformation `F_old[p]` and rebuilt by `unpack_spatial` at `F_new[q]`: the deviatoric stress is
-/// carried over, the volume change follows the new field. A coincident point whose `F` is
+/// carried over, the volume change follows the new field. Only where the material has yielded:
+/// a new point whose fitted plastic strain is zero (the old points around it stayed elastic) gets
+/// the referential state, so an elastic region is not given the old discretisation's strain as
+/// plastic strain. A coincident point whose `F` is
 /// unchanged keeps its state bit for bit. A material that declares neither member gets the
 /// referential transfer above; one that declares only one of them (or a wrong signature) does not
 /// compile (meld::partial_spatial_history_transfer).

@@ -37,14 +37,14 @@ enum class AfterAdaptation {
 /// How the history variables reach the integration points of a new discretisation (DESIGN 8).
 enum class HistoryTransfer {
   /// The internal variables themselves (for J2: the plastic metric `C_p^{-1}` and `eps_p`) by MLS
-  /// in the reference configuration; the stress follows from the new deformation gradient. Where
-  /// the material is elastic the new state is exactly the one the new discretisation would have
-  /// reached on its own (docs/theory.md#3-transfer-and-equilibrium).
+  /// in the reference configuration; the stress follows from the new deformation gradient.
   referential,
-  /// The spatial elastic strain (so the deviatoric stress) by MLS, with the plastic metric
-  /// recomputed from the new deformation gradient (meld::SpatialHistoryTransfer): the stress field
-  /// is carried over, and the difference between the old and the new discretisation's strain becomes
-  /// plastic strain, even where the material never yielded.
+  /// Where the old material has yielded (fitted `eps_p > 0`), the spatial elastic strain (so the
+  /// deviatoric stress) by MLS with `C_p^{-1}` rebuilt at the new deformation gradient
+  /// (meld::SpatialHistoryTransfer): a plastic zone keeps its stress on the yield surface although
+  /// the new field's strain differs from the old one by more than the elastic strain. Elsewhere
+  /// the referential state, so a region that stayed elastic is exactly the new discretisation's own
+  /// (the old strain is not frozen in as plastic strain). docs/theory.md#3-transfer-and-equilibrium.
   spatial,
 };
 
@@ -54,7 +54,7 @@ struct AdaptParams {
   ErrorParams error{};  ///< eta_bar (25 %), d_max^p (1.1), recovery and fit options
   RefinementLimits limits{};
   AfterAdaptation after = AfterAdaptation::equilibrate;
-  HistoryTransfer transfer = HistoryTransfer::referential;
+  HistoryTransfer transfer = HistoryTransfer::spatial;
   /// Adaptation rounds per step (each: estimate, adapt, equilibrium); 1 as in DESIGN.md 1.
   int rounds = 1;
 };
