@@ -228,7 +228,8 @@ TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first an
       }
 }
 
-TEST_CASE("adaptive: where the material stays elastic, the transferred state is the new discretisation's own") {
+TEST_CASE(
+    "adaptive: where the material stays elastic, the transferred state is the new discretisation's own") {
   // J2 with a yield stress never reached: an elastic body has no memory, so after a refinement the
   // equilibrium at the same load must be the solution of the refined discretisation solved from
   // scratch. Both transfers carry C_p^{-1} = I exactly where no point has yielded; before, the

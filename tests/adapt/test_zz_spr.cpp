@@ -485,8 +485,9 @@ TEST_CASE("zz_recover: zero estimated error for an affine linear-elastic solutio
   const auto run = []<int Dim>(std::integral_constant<int, Dim>) {
     std::array<int, Dim> div;
     div.fill(4);
-    ElasticSolver<Dim> s(make_mesh<Dim>(div, 0.25, 31 + Dim),
-                         {.material = {.E = 200.0, .nu = 0.3}, .fe = {.fbar = false}, .efg = {.fbar = false}});
+    ElasticSolver<Dim> s(
+        make_mesh<Dim>(div, 0.25, 31 + Dim),
+        {.material = {.E = 200.0, .nu = 0.3}, .fe = {.fbar = false}, .efg = {.fbar = false}});
     Mat<Dim> G;
     Vec<Dim> c;
     for (int i = 0; i < Dim; ++i) {

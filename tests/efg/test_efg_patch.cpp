@@ -135,7 +135,7 @@ TEST_CASE("without variationally consistent integration the Gauss-integrated EFG
       meld::HybridSolver<2, meld::CubicSpline, meld::MaxEnt, meld::LinearElastic, meld::SimplicialLDLT>;
   typename Solver::Params p;
   p.material = {.E = 100.0, .nu = 0.3};
-  CHECK_FALSE(p.efg.vci);  // off by default with a symmetric solver
+  CHECK_FALSE(p.efg.vci);          // off by default with a symmetric solver
   p.fe.fbar = p.efg.fbar = false;  // the plain discretisation, whose tangent is symmetric
   Solver s(mesh, p);
   std::vector<meld::Index> all(static_cast<std::size_t>(mesh.num_cells()));

@@ -103,7 +103,8 @@ std::vector<Mat<Dim>> material_deformation_gradients(const PointTable<Dim>& T, c
     q = last;
     double J0 = 0.0;
     if (z == PointTable<Dim>::cell_mean)
-      J0 = cell_mean_jacobian(T, first, last, std::span<const Mat<Dim>>(F).subspan(static_cast<std::size_t>(first)));
+      J0 = cell_mean_jacobian(T, first, last,
+                              std::span<const Mat<Dim>>(F).subspan(static_cast<std::size_t>(first)));
     else if (z >= 0 && centres)
       J0 = deformation_gradient(*centres, z, u).determinant();
     if (!(J0 > 0.0)) continue;
@@ -275,7 +276,8 @@ class Assembler {
           raise("assembly: the points of cell ", T.cell[static_cast<std::size_t>(q)],
                 " have different F-bar links (point ", q, ")");
         if (z < 0 || !centres_) continue;
-        if (z >= centres_->size()) raise("assembly: point ", q, " names F-bar centre ", z, ", which does not exist");
+        if (z >= centres_->size())
+          raise("assembly: point ", q, " names F-bar centre ", z, ", which does not exist");
         const auto a = T.nodes(q), b = centres_->nodes(z);
         if (!std::equal(a.begin(), a.end(), b.begin(), b.end()))
           raise("assembly: F-bar centre point ", z, " does not have the nodes of point ", q);
@@ -423,7 +425,8 @@ class Assembler {
       const Mat<Dim> FinvT = F.inverse().transpose();
       const auto G = T.grads(q);
       const Index off = T.offset[static_cast<std::size_t>(q)];
-      for (int b = 0; b < T.num_nodes(q); ++b) w.t0.col(local(off + b)).noalias() += (wq * J) * FinvT * G.col(b);
+      for (int b = 0; b < T.num_nodes(q); ++b)
+        w.t0.col(local(off + b)).noalias() += (wq * J) * FinvT * G.col(b);
     }
     w.J0 = JV / V;
     if (with_t0) w.t0 /= JV;
