@@ -15,9 +15,9 @@
 #include <meld/adapt/detail/refinement_passes.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/geometry/kdtree.hpp>
 #include <meld/mesh/mesh.hpp>
-#include <meld/mesh/reference_cell.hpp>
 
 #include <algorithm>
 #include <numeric>
@@ -46,8 +46,8 @@ namespace detail {
 /// cell at `max_level` or deeper is skipped; the first cell whose new nodes would take the node
 /// count above `max_nodes` stops the pass, and it and every later cell not skipped for its level
 /// are left alone. Counts the skipped cells in `rep`.
-template <int Dim>
-void split_within_limits(CellSplitter<Dim>& splitter, const std::vector<Index>& order,
+template <int Dim, class Cell>
+void split_within_limits(CellSplitter<Dim, Cell>& splitter, const std::vector<Index>& order,
                          const std::vector<int>& levels, const RefinementLimits& limits,
                          RefinementReport& rep) {
   bool stopped = false;
@@ -103,14 +103,15 @@ void split_within_limits(CellSplitter<Dim>& splitter, const std::vector<Index>& 
 /// Cost: one kd-tree over the nodes, one sweep over the cells and the face sets, and
 /// `O(log n)` per refined cell.
 ///
+/// @tparam Cell a meld::TensorProductCell (quad4, hex8)
 /// @param mesh the mesh, changed in place; passes Mesh::validate() afterwards if it did before.
 /// @param is_efg zone of each cell (1: EFG background cell, 0: FE element), size num_cells; grown
 ///   for the new cells and updated by the closure.
 /// @param levels refinement level of each cell, size num_cells; grown and updated.
 /// @param marked cell indices to refine; each must be an EFG cell (otherwise meld::Error naming
 ///   it, and nothing is changed).
-template <int Dim>
-RefinementReport refine_cells(Mesh<Dim>& mesh, std::vector<char>& is_efg, std::vector<int>& levels,
+template <int Dim, ReferenceCell Cell>
+RefinementReport refine_cells(Mesh<Dim, Cell>& mesh, std::vector<char>& is_efg, std::vector<int>& levels,
                               std::span<const Index> marked, const RefinementLimits& limits = {}) {
   using detail::uz;
   const Index cells0 = mesh.num_cells();
@@ -121,7 +122,7 @@ RefinementReport refine_cells(Mesh<Dim>& mesh, std::vector<char>& is_efg, std::v
   RefinementReport rep;
   rep.parent.resize(uz(cells0));
   std::iota(rep.parent.begin(), rep.parent.end(), Index{0});
-  detail::CellSplitter<Dim> splitter(mesh, is_efg, levels, rep.parent);
+  detail::CellSplitter<Dim, Cell> splitter(mesh, is_efg, levels, rep.parent);
   detail::split_within_limits<Dim>(splitter, order, levels, limits, rep);
   const auto& split = splitter.cells();
   const auto& nodes = splitter.nodes();
@@ -153,8 +154,8 @@ RefinementReport refine_cells(Mesh<Dim>& mesh, std::vector<char>& is_efg, std::v
 /// there already are hanging nodes. Cells that already are EFG are left as they are.
 /// @param cells cell indices to convert; an index out of range raises meld::Error naming it (and
 ///   nothing is changed).
-template <int Dim>
-Index convert_cells(const Mesh<Dim>& mesh, std::vector<char>& is_efg, std::span<const Index> cells) {
+template <int Dim, ReferenceCell Cell>
+Index convert_cells(const Mesh<Dim, Cell>& mesh, std::vector<char>& is_efg, std::span<const Index> cells) {
   using detail::uz;
   const Index n_cells = mesh.num_cells();
   MELD_ASSERT(is_efg.size() == uz(n_cells), "convert_cells: is_efg needs one entry per cell");
@@ -184,8 +185,8 @@ Index convert_cells(const Mesh<Dim>& mesh, std::vector<char>& is_efg, std::span<
 /// (not at one of its corners), within a tolerance relative to the element's size: the general
 /// geometric check of the closure (any position on the edge or face, not only midpoints).
 /// Sorted element indices.
-template <int Dim>
-std::vector<Index> elements_with_hanging_nodes(const Mesh<Dim>& mesh, const std::vector<char>& is_efg) {
+template <int Dim, ReferenceCell Cell>
+std::vector<Index> elements_with_hanging_nodes(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg) {
   using detail::uz;
   MELD_ASSERT(is_efg.size() == uz(mesh.num_cells()), "elements_with_hanging_nodes: one zone flag per cell");
   std::vector<Index> out;
@@ -201,7 +202,7 @@ std::vector<Index> elements_with_hanging_nodes(const Mesh<Dim>& mesh, const std:
     const auto& corners = mesh.cells[uz(e)];
     for (const auto& h : hits) {
       if (std::find(corners.begin(), corners.end(), h.index) != corners.end()) continue;
-      if (detail::strictly_on_cell_boundary<Dim>(Xe, mesh.nodes.col(h.index), R)) {
+      if (detail::strictly_on_cell_boundary<Cell>(Xe, mesh.nodes.col(h.index), R)) {
         out.push_back(e);
         break;
       }

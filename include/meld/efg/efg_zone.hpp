@@ -291,49 +291,55 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
 
 namespace detail {
 
-/// Gauss points of a cell face with outward area vectors: positions x_f and `w_f * dA/ds dt`
-/// (so that sum_f N(x_f) a_f approximates int N n dS), and the bilinear (linear) corner shape
-/// functions of the face at each point. The face corners are ordered counter-clockwise seen from
-/// outside (ReferenceCell::face_corners), which makes the area vector point outwards. Written for the
-/// faces of tensor-product cells (lines in 2D, quadrilaterals in 3D).
-template <int Dim>
+/// Gauss points of a cell face of type `Face` with outward area vectors: positions x_f and
+/// `w_f * dA/ds dt` (so that sum_f N(x_f) a_f approximates int N n dS), and the face's corner
+/// shape functions (`Face::shape`) at each point. The face corners are ordered counter-clockwise
+/// seen from outside (ReferenceCell::face_corners), which makes the area vector point outwards.
+/// Written for the faces of tensor-product cells (lines in 2D, quadrilaterals in 3D): the rule is
+/// Gauss-Legendre on [-1, 1]^(Dim-1), its points with the last coordinate fastest.
+template <ReferenceShape Face>
 struct FaceQuadrature {
-  static constexpr int corners = 1 << (Dim - 1);  ///< of a face of [-1, 1]^Dim
-  std::vector<Vec<Dim>> x, area;
-  std::vector<std::array<double, corners>> Nc;
+  static constexpr int dim = Face::dim + 1;  ///< of the cell
+  std::vector<Vec<dim>> x, area;
+  std::vector<std::array<double, Face::num_corners>> Nc;
 };
 
-template <int Dim>
-FaceQuadrature<Dim> face_quadrature(const Eigen::Matrix<double, Dim, FaceQuadrature<Dim>::corners>& Xf,
-                                    int order) {
-  FaceQuadrature<Dim> fq;
+template <ReferenceShape Face>
+FaceQuadrature<Face> face_quadrature(const Eigen::Matrix<double, Face::dim + 1, Face::num_corners>& Xf,
+                                     int order) {
+  constexpr int Dim = Face::dim + 1, fd = Face::dim, nc = Face::num_corners;
+  FaceQuadrature<Face> fq;
   const auto g = gauss_legendre(order);
-  if constexpr (Dim == 2) {
-    for (std::size_t i = 0; i < g.points.size(); ++i) {
-      const double s = g.points[i];
-      const std::array<double, 2> N{0.5 * (1 - s), 0.5 * (1 + s)};
-      const Vec<2> t = 0.5 * (Xf.col(1) - Xf.col(0));
-      fq.x.push_back(N[0] * Xf.col(0) + N[1] * Xf.col(1));
-      fq.area.push_back(g.weights[i] * Vec<2>(t[1], -t[0]));
-      fq.Nc.push_back(N);
+  int total = 1;
+  for (int k = 0; k < fd; ++k) total *= order;
+  ShapeVector<Face> N;
+  ShapeGradients<Face> dN;
+  for (int q = 0; q < total; ++q) {
+    std::array<std::size_t, fd> i{};
+    for (int k = fd - 1, r = q; k >= 0; --k, r /= order)
+      i[static_cast<std::size_t>(k)] = static_cast<std::size_t>(r % order);
+    Vec<fd> xi;
+    double w = 1.0;
+    for (int k = 0; k < fd; ++k) {
+      xi[k] = g.points[i[static_cast<std::size_t>(k)]];
+      w *= g.weights[i[static_cast<std::size_t>(k)]];
     }
-  } else {
-    constexpr int sc[4] = {-1, 1, 1, -1}, tc[4] = {-1, -1, 1, 1};
-    for (std::size_t i = 0; i < g.points.size(); ++i)
-      for (std::size_t j = 0; j < g.points.size(); ++j) {
-        const double s = g.points[i], t = g.points[j];
-        std::array<double, 4> N;
-        Vec<3> x = Vec<3>::Zero(), xs = Vec<3>::Zero(), xt = Vec<3>::Zero();
-        for (int c = 0; c < 4; ++c) {
-          N[c] = 0.25 * (1 + sc[c] * s) * (1 + tc[c] * t);
-          x += N[c] * Xf.col(c);
-          xs += 0.25 * sc[c] * (1 + tc[c] * t) * Xf.col(c);
-          xt += 0.25 * tc[c] * (1 + sc[c] * s) * Xf.col(c);
-        }
-        fq.x.push_back(x);
-        fq.area.push_back(g.weights[i] * g.weights[j] * xs.cross(xt));
-        fq.Nc.push_back(N);
-      }
+    Face::shape(xi, N, dN);
+    // Positions and tangents summed corner by corner.
+    Vec<Dim> x = Vec<Dim>::Zero();
+    Eigen::Matrix<double, Dim, fd> J = Eigen::Matrix<double, Dim, fd>::Zero();
+    std::array<double, nc> Nq;
+    for (int c = 0; c < nc; ++c) {
+      Nq[static_cast<std::size_t>(c)] = N[c];
+      x += N[c] * Xf.col(c);
+      for (int k = 0; k < fd; ++k) J.col(k) += dN(k, c) * Xf.col(c);
+    }
+    fq.x.push_back(x);
+    if constexpr (Dim == 2)
+      fq.area.push_back(w * Vec<2>(J(1, 0), -J(0, 0)));  // the tangent turned clockwise
+    else
+      fq.area.push_back(w * Vec<3>(J.col(0)).cross(Vec<3>(J.col(1))));
+    fq.Nc.push_back(Nq);
   }
   return fq;
 }
@@ -404,7 +410,7 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     Eigen::Matrix<double, Dim, Cell::Face::num_corners> Xf;
     for (int a = 0; a < Cell::Face::num_corners; ++a)
       Xf.col(a) = mesh.nodes.col(ids[static_cast<std::size_t>(a)]);
-    const auto fq = detail::face_quadrature<Dim>(Xf, order);
+    const auto fq = detail::face_quadrature<typename Cell::Face>(Xf, order);
     for (std::size_t q = 0; q < fq.x.size(); ++q) {
       if (has_fe) {  // FE-EFG interface: the FE trace of the face's corner nodes
         for (int a = 0; a < Cell::Face::num_corners; ++a)

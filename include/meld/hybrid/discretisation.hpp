@@ -117,6 +117,9 @@ struct DiscretisationParams {
 template <int Dim, ShapeFunctionFamily Family>
 class HybridDiscretisation {
  public:
+  /// The element type of the layout's mesh (the default cell of `Dim`: quad4, hex8).
+  using Cell = typename Mesh<Dim>::CellType;
+
   /// Build the tables of `layout` (DESIGN 4, 5): FE points of the FE elements, the EFG zone of the
   /// EFG cells with its Voronoi spacing and supports, EFG points (with VCI when `p.vci`), and the
   /// essential-face checks of the conditions `bcs` (their node sets name the face sets checked).
@@ -185,12 +188,12 @@ class HybridDiscretisation {
     const auto [cell, xi] = locate(x);
     if (cell < 0) raise("displacement_at: point (", x.transpose(), ") lies outside the mesh");
     if (is_efg(cell)) return efg_value(x, u);
-    Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
-    Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
-    reference_shape<Dim>(xi, N, dN);
+    ShapeVector<Cell> N;
+    ShapeGradients<Cell> dN;
+    Cell::shape(xi, N, dN);
     Vec<Dim> r = Vec<Dim>::Zero();
     const auto& nodes = layout_.mesh.cells[static_cast<std::size_t>(cell)];
-    for (int a = 0; a < corners_per_cell<Dim>; ++a)
+    for (int a = 0; a < Cell::num_corners; ++a)
       r += N[a] * u.template segment<Dim>(nodes[static_cast<std::size_t>(a)] * Dim);
     return r;
   }
@@ -461,20 +464,20 @@ class HybridDiscretisation {
       Index bad = 0, first = -1;
       for (const auto& cf : it->second) {
         if (!is_efg(cf.cell)) continue;
-        const auto& cell = mesh.cells[static_cast<std::size_t>(cf.cell)];
-        const auto fc = face_corners<Dim>(cf.face);
-        const auto X = [&](int a) {
-          return mesh.nodes.col(cell[static_cast<std::size_t>(fc[static_cast<std::size_t>(a)])]);
-        };
+        const auto ids = mesh.face_nodes(cf);
+        const auto X = [&](std::size_t a) { return mesh.nodes.col(ids[a]); };
         Vec<Dim> centre = Vec<Dim>::Zero();
-        for (int a = 0; a < static_cast<int>(fc.size()); ++a) centre += X(a);
-        centre /= static_cast<double>(fc.size());
-        // Outward normal: the corners of a face run counter-clockwise seen from outside.
+        for (std::size_t a = 0; a < ids.size(); ++a) centre += X(a);
+        centre /= static_cast<double>(ids.size());
+        // Outward normal: the corners of a face run counter-clockwise seen from outside
+        // (Cell::face_corners); in 3D the cross product of a quadrilateral's diagonals.
         Vec<Dim> n;
         if constexpr (Dim == 2) {
           const Vec<2> t = X(1) - X(0);
           n = Vec<2>(t[1], -t[0]).normalized();
         } else {
+          static_assert(Cell::Face::num_corners == 4,
+                        "the essential-face check is written for quadrilaterals");
           n = Vec<3>(X(2) - X(0)).cross(Vec<3>(X(3) - X(1))).normalized();
         }
         efg_->query(centre, s);

@@ -1,12 +1,12 @@
 #pragma once
 /// @file
-/// Internals of adapt/refinement.hpp: the reference grid `{-1, 0, 1}^Dim` of the 2^Dim split, the
-/// topological names (entity keys) of its points, and the geometric tests of the hanging-node
-/// closure.
+/// Internals of adapt/refinement.hpp: the reference grid `{-1, 0, 1}^Dim` of the 2^Dim split of a
+/// tensor-product cell, the topological names (entity keys) of its points, and the geometric tests
+/// of the hanging-node closure.
 
 #include <meld/core/types.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/mesh/mesh.hpp>
-#include <meld/mesh/reference_cell.hpp>
 
 #include <Eigen/LU>
 
@@ -23,28 +23,47 @@ namespace meld::detail {
 /// the largest Index: the topological name of the grid point at its centre.
 using EntityKey = std::array<Index, 8>;
 
-/// The structured 2^Dim split of the reference cell. Its grid points are `xi in {-1, 0, 1}^Dim`,
-/// numbered `g = g_0 + 3 g_1 (+ 9 g_2)` with `xi_k = g_k - 1`; each is the centre of the entity
-/// (corner, edge, face or the cell) spanned by the parent corners whose coordinates agree with it
-/// wherever `xi_k != 0`.
-template <int Dim>
+/// Corner `c` of the tensor-product cell `Cell` as signs: each coordinate -1 or +1.
+template <class Cell>
+constexpr std::array<int, Cell::dim> corner_signs(int c) {
+  const auto x = Cell::corner(c);
+  std::array<int, Cell::dim> s{};
+  for (std::size_t k = 0; k < s.size(); ++k) s[k] = static_cast<int>(x[k]);
+  return s;
+}
+
+/// The structured 2^Dim split of the reference cell of `Cell`. Its grid points are
+/// `xi in {-1, 0, 1}^Dim`, numbered `g = g_0 + 3 g_1 (+ 9 g_2)` with `xi_k = g_k - 1`; each is the
+/// centre of the entity (corner, edge, face or the cell) spanned by the parent corners whose
+/// coordinates agree with it wherever `xi_k != 0`.
+template <class Cell>
 struct SplitPattern {
-  static constexpr int corners = corners_per_cell<Dim>;
-  static constexpr int points = Dim == 2 ? 9 : 27;
+  static_assert(
+      TensorProductCell<Cell>,
+      "meld refinement splits a cell into 2^Dim children on the grid {-1, 0, 1}^Dim of its reference "
+      "cell: the cell type must model meld::TensorProductCell (quad4, hex8; see "
+      "docs/concepts.md#tensorproductcell)");
+  static constexpr int dim = Cell::dim;
+  static constexpr int corners = Cell::num_corners;
+  static constexpr int points = dim == 2 ? 9 : 27;
   std::array<std::array<int, corners>, points> entity{};         ///< local parent corners of each entity
   std::array<int, points> entity_size{};                         ///< 1 corner, 2 edge, 4 face, 2^Dim cell
   std::array<std::array<int, corners>, corners> child_corner{};  ///< [child b][corner a] -> grid point
+  /// Face `f` lies at `xi_(face_axis[f]) = 2 face_side[f] - 1`: the children `b` on it have
+  /// `(b >> face_axis[f]) & 1 == face_side[f]`.
+  std::array<int, Cell::num_faces> face_axis{}, face_side{};
 };
 
-template <int Dim>
-constexpr SplitPattern<Dim> make_split_pattern() {
-  SplitPattern<Dim> p;
+template <class Cell>
+constexpr SplitPattern<Cell> make_split_pattern() {
+  constexpr int Dim = Cell::dim;
+  SplitPattern<Cell> p;
   for (int g = 0; g < p.points; ++g) {
     std::array<int, Dim> gk{};
     for (int k = 0, r = g; k < Dim; ++k, r /= 3) gk[static_cast<std::size_t>(k)] = r % 3;
     int n = 0;
     for (int a = 0; a < p.corners; ++a) {
-      const auto s = reference_corner<Dim>(a);
+      const auto s = corner_signs<Cell>(a);
       bool spans = true;
       for (int k = 0; k < Dim; ++k) {
         const int gi = gk[static_cast<std::size_t>(k)];
@@ -58,24 +77,37 @@ constexpr SplitPattern<Dim> make_split_pattern() {
   // order of the parent, so its Jacobian has the parent's sign.
   for (int b = 0; b < p.corners; ++b)
     for (int a = 0; a < p.corners; ++a) {
-      const auto s = reference_corner<Dim>(a);
+      const auto s = corner_signs<Cell>(a);
       int g = 0;
       for (int k = 0, stride = 1; k < Dim; ++k, stride *= 3)
         g += stride * (((b >> k) & 1) + (s[static_cast<std::size_t>(k)] + 1) / 2);
       p.child_corner[static_cast<std::size_t>(b)][static_cast<std::size_t>(a)] = g;
     }
+  // A face's corners share one coordinate, its axis; their sign there is its side.
+  for (int f = 0; f < Cell::num_faces; ++f) {
+    const auto fc = Cell::face_corners(f);
+    for (int k = 0; k < Dim; ++k) {
+      const int s0 = corner_signs<Cell>(fc[0])[static_cast<std::size_t>(k)];
+      bool shared = true;
+      for (int c : fc) shared = shared && corner_signs<Cell>(c)[static_cast<std::size_t>(k)] == s0;
+      if (shared) {
+        p.face_axis[static_cast<std::size_t>(f)] = k;
+        p.face_side[static_cast<std::size_t>(f)] = (s0 + 1) / 2;
+      }
+    }
+  }
   return p;
 }
 
-template <int Dim>
-inline constexpr SplitPattern<Dim> split_pattern = make_split_pattern<Dim>();
+template <class Cell>
+inline constexpr SplitPattern<Cell> split_pattern = make_split_pattern<Cell>();
 
 inline std::size_t uz(Index i) { return static_cast<std::size_t>(i); }
 
 /// Key of grid point `g` of a cell with corner ids `c`.
-template <int Dim>
-EntityKey entity_key(const CellNodes<Dim>& c, int g) {
-  const auto& p = split_pattern<Dim>;
+template <class Cell>
+EntityKey entity_key(const CornerNodes<Cell>& c, int g) {
+  const auto& p = split_pattern<Cell>;
   const int n = p.entity_size[static_cast<std::size_t>(g)];
   EntityKey k;
   k.fill(std::numeric_limits<Index>::max());
@@ -96,9 +128,9 @@ Vec<Dim> entity_centre(const PointMatrix<Dim>& X, const EntityKey& k, int n) {
 }
 
 /// Shortest edge of a cell with corner ids `c`.
-template <int Dim>
-double shortest_edge(const PointMatrix<Dim>& X, const CellNodes<Dim>& c) {
-  const auto& p = split_pattern<Dim>;
+template <int Dim, class Cell>
+double shortest_edge(const PointMatrix<Dim>& X, const CornerNodes<Cell>& c) {
+  const auto& p = split_pattern<Cell>;
   double h = std::numeric_limits<double>::infinity();
   for (int g = 0; g < p.points; ++g) {
     if (p.entity_size[static_cast<std::size_t>(g)] != 2) continue;
@@ -115,15 +147,15 @@ inline constexpr double coincidence_factor = 1e-7;
 
 /// Does an FE element have an existing node at the midpoint of one of its edges or the centre of
 /// one of its faces? `node_at(key, n, centre, tol)` answers for one entity.
-template <int Dim, class NodeAt>
-bool has_midpoint_node(const Mesh<Dim>& mesh, Index e, NodeAt&& node_at) {
-  const auto& p = split_pattern<Dim>;
+template <int Dim, class Cell, class NodeAt>
+bool has_midpoint_node(const Mesh<Dim, Cell>& mesh, Index e, NodeAt&& node_at) {
+  const auto& p = split_pattern<Cell>;
   const auto& c = mesh.cells[uz(e)];
-  const double tol = coincidence_factor * shortest_edge<Dim>(mesh.nodes, c);
+  const double tol = coincidence_factor * shortest_edge<Dim, Cell>(mesh.nodes, c);
   for (int g = 0; g < p.points; ++g) {
     const int n = p.entity_size[static_cast<std::size_t>(g)];
     if (n == 1 || n == p.corners) continue;
-    const EntityKey k = entity_key<Dim>(c, g);
+    const EntityKey k = entity_key<Cell>(c, g);
     if (node_at(k, n, entity_centre<Dim>(mesh.nodes, k, n), tol)) return true;
   }
   return false;
@@ -132,8 +164,8 @@ bool has_midpoint_node(const Mesh<Dim>& mesh, Index e, NodeAt&& node_at) {
 /// The closure pass: convert every candidate FE element with a node at an edge midpoint or face
 /// centre, until none is left. Invariant on return: no candidate still FE has such a node.
 /// Conversion adds no node, so the second sweep only confirms.
-template <int Dim, class NodeAt>
-Index close_hanging_nodes(const Mesh<Dim>& mesh, std::vector<char>& is_efg,
+template <int Dim, class Cell, class NodeAt>
+Index close_hanging_nodes(const Mesh<Dim, Cell>& mesh, std::vector<char>& is_efg,
                           const std::vector<Index>& candidates, NodeAt&& node_at) {
   Index converted = 0;
   for (bool changed = true; changed;) {
@@ -150,9 +182,9 @@ Index close_hanging_nodes(const Mesh<Dim>& mesh, std::vector<char>& is_efg,
 
 /// FE elements (among the first `n_cells` cells) with a corner flagged in `touched`: the only
 /// ones a change at the flagged nodes can leave with a hanging node.
-template <int Dim>
-std::vector<Index> fe_elements_touching(const Mesh<Dim>& mesh, const std::vector<char>& is_efg, Index n_cells,
-                                        const std::vector<char>& touched) {
+template <int Dim, class Cell>
+std::vector<Index> fe_elements_touching(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg,
+                                        Index n_cells, const std::vector<char>& touched) {
   std::vector<Index> out;
   for (Index e = 0; e < n_cells; ++e) {
     if (is_efg[uz(e)]) continue;
@@ -176,17 +208,23 @@ bool on_segment(const Vec<Dim>& x, const Vec<Dim>& A, const Vec<Dim>& B, double 
   return (A + t * d - x).squaredNorm() <= rel_tol * rel_tol * L2;
 }
 
-/// Is `x` on the boundary of the cell with corners `Xe` (strictly inside one of its edges or
-/// faces, not at a corner)? Inverts the isoparametric map by Newton's method from the centre.
-template <int Dim>
-bool strictly_on_cell_boundary(const Eigen::Matrix<double, Dim, corners_per_cell<Dim>>& Xe, const Vec<Dim>& x,
-                               double size) {
-  Eigen::Matrix<double, corners_per_cell<Dim>, 1> N;
-  Eigen::Matrix<double, Dim, corners_per_cell<Dim>> dN;
+/// Is `x` on the boundary of the cell of type `Cell` with corners `Xe` (strictly inside one of its
+/// edges or faces, not at a corner)? Inverts the isoparametric map by Newton's method from the
+/// centre; the test on `xi` is that of `[-1, 1]^Dim`.
+template <class Cell>
+bool strictly_on_cell_boundary(const Eigen::Matrix<double, Cell::dim, Cell::num_corners>& Xe,
+                               const Vec<Cell::dim>& x, double size) {
+  constexpr int Dim = Cell::dim;
+  static_assert(
+      TensorProductCell<Cell>,
+      "meld::elements_with_hanging_nodes: the boundary test is that of [-1, 1]^Dim: the cell type must "
+      "model meld::TensorProductCell (see docs/concepts.md#tensorproductcell)");
+  ShapeVector<Cell> N;
+  ShapeGradients<Cell> dN;
   Vec<Dim> xi = Vec<Dim>::Zero();
   bool converged = false;
   for (int it = 0; it < 50 && !converged; ++it) {
-    reference_shape<Dim>(xi, N, dN);
+    Cell::shape(xi, N, dN);
     const Mat<Dim> J = Xe * dN.transpose();
     const double detJ = J.determinant();
     if (!(std::abs(detJ) > 0.0) || !std::isfinite(detJ)) return false;
@@ -195,7 +233,7 @@ bool strictly_on_cell_boundary(const Eigen::Matrix<double, Dim, corners_per_cell
     if (!(xi.cwiseAbs().maxCoeff() < 4.0)) return false;  // far outside (or NaN)
     converged = dxi.cwiseAbs().maxCoeff() < 1e-13;
   }
-  reference_shape<Dim>(xi, N, dN);
+  Cell::shape(xi, N, dN);
   if (!((Xe * N - x).norm() <= 1e-9 * size)) return false;
   constexpr double eps = 1e-8;
   int on = 0;

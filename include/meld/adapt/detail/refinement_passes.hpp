@@ -7,9 +7,10 @@
 #include <meld/adapt/detail/refinement_grid.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
+#include <meld/fe/cells/default_cell.hpp>
+#include <meld/fe/reference_cell.hpp>
 #include <meld/geometry/kdtree.hpp>
 #include <meld/mesh/mesh.hpp>
-#include <meld/mesh/reference_cell.hpp>
 
 #include <algorithm>
 #include <array>
@@ -25,8 +26,8 @@ namespace meld::detail {
 /// The validation pass: the marked cells in increasing order without duplicates. Raises
 /// meld::Error naming the first one that does not exist or is an FE element, before anything is
 /// changed.
-template <int Dim>
-std::vector<Index> marked_in_order(const Mesh<Dim>& mesh, const std::vector<char>& is_efg,
+template <int Dim, class Cell>
+std::vector<Index> marked_in_order(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg,
                                    std::span<const Index> marked) {
   const Index n_cells = mesh.num_cells();
   std::vector<Index> order(marked.begin(), marked.end());
@@ -53,11 +54,11 @@ struct NewNodes {
 };
 
 /// The cells one refine_cells call split, for the passes that follow the split.
-template <int Dim>
+template <int Dim, class Cell = DefaultCell<Dim>>
 struct SplitCells {
-  std::vector<Index> refined;                                      ///< parents, increasing
-  std::vector<CellNodes<Dim>> corners;                             ///< their corners before the split
-  std::vector<std::array<Index, corners_per_cell<Dim>>> children;  ///< [r][b]; child 0 is the parent
+  std::vector<Index> refined;                                  ///< parents, increasing
+  std::vector<CornerNodes<Cell>> corners;                      ///< their corners before the split
+  std::vector<std::array<Index, Cell::num_corners>> children;  ///< [r][b]; child 0 is the parent
 
   /// Position of `cell` in `refined`, or -1 if it was not split.
   std::ptrdiff_t position(Index cell) const {
@@ -65,7 +66,7 @@ struct SplitCells {
     return it != refined.end() && *it == cell ? it - refined.begin() : -1;
   }
   /// Corners of old cell `cell` as they were before the call (child 0 has overwritten its parent).
-  const CellNodes<Dim>& corners_before(const Mesh<Dim>& mesh, Index cell) const {
+  const CornerNodes<Cell>& corners_before(const Mesh<Dim, Cell>& mesh, Index cell) const {
     const std::ptrdiff_t r = position(cell);
     return r >= 0 ? corners[static_cast<std::size_t>(r)] : mesh.cells[uz(cell)];
   }
@@ -87,21 +88,21 @@ struct SplitCells {
 /// the cell's shortest edge); old nodes and cells keep their ids, new cells are appended in the
 /// order of the splits, new nodes are numbered in the order of their creation but kept aside
 /// until append_nodes(), so the mesh's nodes stay the old ones during the pass.
-template <int Dim>
+template <int Dim, class Cell = DefaultCell<Dim>>
 class CellSplitter {
  public:
-  static constexpr int points = SplitPattern<Dim>::points;
+  static constexpr int points = SplitPattern<Cell>::points;
 
   /// Nodes of the grid points of one cell to split, as looked up by grid_nodes().
   struct GridNodes {
-    CellNodes<Dim> corners{};             ///< the cell's corners
+    CornerNodes<Cell> corners{};          ///< the cell's corners
     std::array<Index, points> id{};       ///< node of each grid point; -1: none yet, to be created
     std::array<EntityKey, points> key{};  ///< entity of each grid point (not set at the corners)
     Index fresh = 0;                      ///< grid points without a node
   };
 
   /// Splits cells of `mesh`, growing `is_efg`, `levels` and `parent` (one entry per cell) with it.
-  CellSplitter(Mesh<Dim>& mesh, std::vector<char>& is_efg, std::vector<int>& levels,
+  CellSplitter(Mesh<Dim, Cell>& mesh, std::vector<char>& is_efg, std::vector<int>& levels,
                std::vector<Index>& parent)
       : mesh_(mesh), is_efg_(is_efg), levels_(levels), parent_(parent) {
     nodes_.first = mesh.num_nodes();
@@ -112,11 +113,11 @@ class CellSplitter {
   /// same place, or none yet (counted in `fresh`). Changes nothing but the kd-tree, built here at
   /// the first call.
   GridNodes grid_nodes(Index e) {
-    const auto& pat = split_pattern<Dim>;
+    const auto& pat = split_pattern<Cell>;
     if (tree_.empty()) tree_.build(mesh_.nodes);
     GridNodes p;
     p.corners = mesh_.cells[uz(e)];
-    const double tol = coincidence_factor * shortest_edge<Dim>(mesh_.nodes, p.corners);
+    const double tol = coincidence_factor * shortest_edge<Dim, Cell>(mesh_.nodes, p.corners);
     for (int g = 0; g < points; ++g) {
       const auto ug = static_cast<std::size_t>(g);
       const int n = pat.entity_size[ug];
@@ -124,7 +125,7 @@ class CellSplitter {
         p.id[ug] = p.corners[static_cast<std::size_t>(pat.entity[ug][0])];
         continue;
       }
-      p.key[ug] = entity_key<Dim>(p.corners, g);
+      p.key[ug] = entity_key<Cell>(p.corners, g);
       if (const auto it = made_.find(p.key[ug]); it != made_.end()) {
         p.id[ug] = it->second;
         continue;
@@ -141,8 +142,8 @@ class CellSplitter {
   /// Split old cell `e` with the nodes `p` of grid_nodes(e): create its missing nodes, overwrite
   /// `e` by child 0 and append the other children (level + 1, EFG, next cell ids).
   void split(Index e, GridNodes& p) {
-    const auto& pat = split_pattern<Dim>;
-    constexpr int nc = corners_per_cell<Dim>;
+    const auto& pat = split_pattern<Cell>;
+    constexpr int nc = Cell::num_corners;
     for (int g = 0; g < points; ++g) {
       const auto ug = static_cast<std::size_t>(g);
       const int n = pat.entity_size[ug];
@@ -158,7 +159,7 @@ class CellSplitter {
     const int child_level = levels_[uz(e)] + 1;
     std::array<Index, nc> kids;
     for (int b = 0; b < nc; ++b) {
-      CellNodes<Dim> ch;
+      CornerNodes<Cell> ch;
       for (int a = 0; a < nc; ++a)
         ch[static_cast<std::size_t>(a)] = p.id[static_cast<std::size_t>(
             pat.child_corner[static_cast<std::size_t>(b)][static_cast<std::size_t>(a)])];
@@ -193,7 +194,7 @@ class CellSplitter {
   }
 
   const NewNodes<Dim>& nodes() const { return nodes_; }
-  const SplitCells<Dim>& cells() const { return cells_; }
+  const SplitCells<Dim, Cell>& cells() const { return cells_; }
 
  private:
   /// The old node nearest to `X` within `tol`, or -1.
@@ -209,7 +210,7 @@ class CellSplitter {
     return best;
   }
 
-  Mesh<Dim>& mesh_;
+  Mesh<Dim, Cell>& mesh_;
   std::vector<char>& is_efg_;
   std::vector<int>& levels_;
   std::vector<Index>& parent_;
@@ -217,24 +218,24 @@ class CellSplitter {
   std::vector<Neighbour> hits_;
   std::map<EntityKey, Index> made_;  // entity of a split cell -> its node (new or old)
   NewNodes<Dim> nodes_;
-  SplitCells<Dim> cells_;
+  SplitCells<Dim, Cell> cells_;
   Index next_id_ = 0;
 };
 
 /// The faces of a face set around the split cells (with their corners before the split), by
 /// corner node: the faces a new node can lie on, found through a corner of its edge or face.
-template <int Dim>
+template <int Dim, class Cell>
 class FacesByCorner {
  public:
-  using Face = std::array<Index, corners_per_face<Dim>>;
+  using Face = std::array<Index, Cell::Face::num_corners>;
   using Entry = std::pair<Index, Face>;
 
-  FacesByCorner(const Mesh<Dim>& mesh, const std::vector<CellFace>& faces, const SplitCells<Dim>& split,
-                const std::vector<char>& touched) {
+  FacesByCorner(const Mesh<Dim, Cell>& mesh, const std::vector<CellFace>& faces,
+                const SplitCells<Dim, Cell>& split, const std::vector<char>& touched) {
     for (const auto& cf : faces) {
       const auto& c = split.corners_before(mesh, cf.cell);
       Face f;
-      const auto fc = face_corners<Dim>(cf.face);
+      const auto fc = Cell::face_corners(cf.face);
       for (std::size_t a = 0; a < f.size(); ++a) f[a] = c[static_cast<std::size_t>(fc[a])];
       for (Index id : f)
         if (touched[uz(id)]) by_corner_.push_back({id, f});
@@ -258,13 +259,14 @@ class FacesByCorner {
 /// Does new node `j` lie on a face of the set? An edge midpoint does if it lies on one of the
 /// face's edges (the same edge, or a coarser neighbour's edge that contains it); a face centre
 /// only if its face is that face; a cell centre never.
-template <int Dim>
-bool on_face_set(const Mesh<Dim>& mesh, const FacesByCorner<Dim>& faces, const NewNodes<Dim>& nodes,
-                 std::size_t j) {
+template <int Dim, class Cell>
+bool on_face_set(const Mesh<Dim, Cell>& mesh, const FacesByCorner<Dim, Cell>& faces,
+                 const NewNodes<Dim>& nodes, std::size_t j) {
   const int n = nodes.size[j];
   const EntityKey& k = nodes.key[j];
   if (n == 2) {
-    constexpr int edges = Dim == 2 ? 1 : corners_per_face<Dim>;
+    // A face's edges join its consecutive corners; a line face is its one edge.
+    constexpr int edges = Cell::Face::dim == 1 ? 1 : Cell::Face::num_corners;
     for (int end = 0; end < 2; ++end)
       for (const auto& entry : faces.at(k[static_cast<std::size_t>(end)])) {
         const auto& f = entry.second;
@@ -273,7 +275,7 @@ bool on_face_set(const Mesh<Dim>& mesh, const FacesByCorner<Dim>& faces, const N
                               mesh.nodes.col(f[static_cast<std::size_t>((a + 1) % f.size())]), 1e-8))
             return true;
       }
-  } else if (n < corners_per_cell<Dim>) {
+  } else if (n < Cell::num_corners) {
     for (const auto& entry : faces.at(k[0])) {
       auto sorted = entry.second;
       std::sort(sorted.begin(), sorted.end());
@@ -287,20 +289,21 @@ bool on_face_set(const Mesh<Dim>& mesh, const FacesByCorner<Dim>& faces, const N
 /// set of the same name has a face it lies on; for a node set without such a face set, if every
 /// corner of its edge or face is in the set (cell centres never). Sets stay sorted and unique:
 /// new ids exceed every old one and are appended in increasing order.
-template <int Dim>
-void extend_node_sets(Mesh<Dim>& mesh, const SplitCells<Dim>& split, const NewNodes<Dim>& nodes,
+template <int Dim, class Cell>
+void extend_node_sets(Mesh<Dim, Cell>& mesh, const SplitCells<Dim, Cell>& split, const NewNodes<Dim>& nodes,
                       const std::vector<char>& touched) {
   for (auto& [name, ids] : mesh.node_sets) {
     std::vector<Index> join;
     const auto fs = mesh.face_sets.find(name);
     if (fs != mesh.face_sets.end()) {
-      const FacesByCorner<Dim> faces(mesh, fs->second, split, touched);
+      const FacesByCorner<Dim, Cell> faces(mesh, fs->second, split, touched);
       for (std::size_t j = 0; j < nodes.X.size(); ++j)
-        if (on_face_set<Dim>(mesh, faces, nodes, j)) join.push_back(nodes.first + static_cast<Index>(j));
+        if (on_face_set<Dim, Cell>(mesh, faces, nodes, j))
+          join.push_back(nodes.first + static_cast<Index>(j));
     } else {
       for (std::size_t j = 0; j < nodes.X.size(); ++j) {
         const int n = nodes.size[j];
-        if (n == corners_per_cell<Dim>) continue;
+        if (n == Cell::num_corners) continue;
         bool all = true;
         for (int i = 0; i < n && all; ++i)
           all = std::binary_search(ids.begin(), ids.end(), nodes.key[j][static_cast<std::size_t>(i)]);
@@ -313,8 +316,9 @@ void extend_node_sets(Mesh<Dim>& mesh, const SplitCells<Dim>& split, const NewNo
 
 /// The face-set pass: a face of a split parent becomes the faces of the 2^(Dim-1) children on it
 /// (same local face number), in place of the parent's face and in increasing child order.
-template <int Dim>
-void split_face_sets(Mesh<Dim>& mesh, const SplitCells<Dim>& split) {
+template <int Dim, class Cell>
+void split_face_sets(Mesh<Dim, Cell>& mesh, const SplitCells<Dim, Cell>& split) {
+  const auto& pat = split_pattern<Cell>;
   for (auto& [name, faces] : mesh.face_sets) {
     std::vector<CellFace> out;
     out.reserve(faces.size());
@@ -324,8 +328,9 @@ void split_face_sets(Mesh<Dim>& mesh, const SplitCells<Dim>& split) {
         out.push_back(cf);
         continue;
       }
-      const int axis = cf.face / 2, side = cf.face % 2;
-      for (int b = 0; b < corners_per_cell<Dim>; ++b)
+      const auto f = static_cast<std::size_t>(cf.face);
+      const int axis = pat.face_axis[f], side = pat.face_side[f];
+      for (int b = 0; b < Cell::num_corners; ++b)
         if (((b >> axis) & 1) == side)
           out.push_back({split.children[static_cast<std::size_t>(r)][static_cast<std::size_t>(b)], cf.face});
     }
@@ -335,14 +340,14 @@ void split_face_sets(Mesh<Dim>& mesh, const SplitCells<Dim>& split) {
 
 /// The cell-set pass: the children of a parent join its cell sets. The old entries keep their
 /// order, the new ones follow sorted.
-template <int Dim>
-void extend_cell_sets(Mesh<Dim>& mesh, const SplitCells<Dim>& split) {
+template <int Dim, class Cell>
+void extend_cell_sets(Mesh<Dim, Cell>& mesh, const SplitCells<Dim, Cell>& split) {
   for (auto& [name, set] : mesh.cell_sets) {
     const std::size_t old_size = set.size();
     for (std::size_t i = 0; i < old_size; ++i) {
       const std::ptrdiff_t r = split.position(set[i]);
       if (r < 0) continue;
-      for (int b = 1; b < corners_per_cell<Dim>; ++b)
+      for (int b = 1; b < Cell::num_corners; ++b)
         set.push_back(split.children[static_cast<std::size_t>(r)][static_cast<std::size_t>(b)]);
     }
     std::sort(set.begin() + static_cast<std::ptrdiff_t>(old_size), set.end());
