@@ -12,7 +12,17 @@ enum class SolverStatus {
   factorization_failed,  ///< singular or (for a Cholesky-type solver) indefinite matrix
   not_converged,         ///< an iterative solver hit its iteration limit
   invalid,               ///< wrong sizes or a call before factorize()
+  /// the backend ran out of memory (or of its integer workspace): not a property of the matrix,
+  /// so a smaller load step cannot help; the Newton driver stops with an error instead of cutting back
+  out_of_memory,
 };
+
+/// Whether a failure with status `s` may go away with a smaller load step (a singular or
+/// indefinite tangent, an iterative solve that did not converge): false for out_of_memory and
+/// invalid, which a cut-back would only repeat.
+constexpr bool cut_back_may_help(SolverStatus s) noexcept {
+  return s == SolverStatus::factorization_failed || s == SolverStatus::not_converged;
+}
 
 constexpr std::string_view to_string(SolverStatus s) noexcept {
   switch (s) {
@@ -24,6 +34,25 @@ constexpr std::string_view to_string(SolverStatus s) noexcept {
       return "not_converged";
     case SolverStatus::invalid:
       return "invalid";
+    case SolverStatus::out_of_memory:
+      return "out_of_memory";
+  }
+  return "unknown";
+}
+
+/// `to_string(s)` followed by what it means, in parentheses, for failure messages.
+constexpr std::string_view describe(SolverStatus s) noexcept {
+  switch (s) {
+    case SolverStatus::ok:
+      return "ok";
+    case SolverStatus::factorization_failed:
+      return "factorization_failed (the tangent is singular, or indefinite for a Cholesky-type solver)";
+    case SolverStatus::not_converged:
+      return "not_converged (the iterative solve reached its iteration limit or diverged)";
+    case SolverStatus::invalid:
+      return "invalid (a solve before a successful factorisation, or vectors of the wrong size)";
+    case SolverStatus::out_of_memory:
+      return "out_of_memory (the factorisation needs more memory than the backend could get)";
   }
   return "unknown";
 }

@@ -77,6 +77,9 @@ struct NewtonReport {
                                       ///< residual (1: the full Newton step)
   std::vector<Index> plastic_points;  ///< integration points in plastic flow after each iteration
   std::string failure;                ///< why it failed, empty if converged
+  /// false when the failure is one a smaller step would only repeat (the linear solver ran out of
+  /// memory: meld::cut_back_may_help): advance() raises at once, equilibrate() stops bisecting
+  bool cut_back_may_help = true;
 };
 
 /// One load step, possibly in several sub-steps after cut-backs.
@@ -188,8 +191,9 @@ class StaticSolver {
     double mu = 0.0;
     Eigen::VectorXd f_ext;
     NewtonReport failed;
+    bool hopeless = false;  // a failure that bisection would only repeat
     const Bisection b = bisect(
-        1.0, params_.max_cutbacks, [&] { return mu < 1.0; },
+        1.0, params_.max_cutbacks, [&] { return mu < 1.0 && !hopeless; },
         [&](double dmu) {
           const double to = std::min(1.0, mu + dmu);
           f_ext = (1.0 - to) * r0;
@@ -197,6 +201,7 @@ class StaticSolver {
           total.iterations += nr.iterations;
           if (!nr.converged) {
             discard_trial();
+            hopeless = !nr.cut_back_may_help;
             failed = std::move(nr);
             return false;
           }
@@ -209,11 +214,13 @@ class StaticSolver {
           total.plastic_points = std::move(nr.plastic_points);
           return true;
         });
-    if (!b.reached) {
+    if (!b.reached || hopeless) {
       total.converged = false;
-      total.failure =
-          detail::cat("equilibrium not restored: ", failed.failure, " (after ", b.cutbacks - 1,
-                      " bisections of the out-of-balance force, ", mu * 100.0, " % of it removed)");
+      total.cut_back_may_help = !hopeless;
+      total.failure = detail::cat("equilibrium not restored: ", failed.failure, " (after ",
+                                  hopeless ? b.cutbacks : b.cutbacks - 1, " bisections of the out-of-balance force, ",
+                                  mu * 100.0, " % of it removed", hopeless ? "; a smaller stage cannot help" : "",
+                                  ")");
       total.residuals = std::move(failed.residuals);
       u_ = u_start;
       state_ = state_start;
@@ -243,6 +250,11 @@ class StaticSolver {
           rep.iterations += nr.iterations;
           if (!nr.converged) {
             discard_trial();
+            if (!nr.cut_back_may_help) {
+              evaluate_forces();
+              raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target, "): ", nr.failure,
+                    " (a smaller step cannot help; the state is the last converged one)");
+            }
             failed = std::move(nr);
             return false;
           }
@@ -319,8 +331,12 @@ class StaticSolver {
       } else {
         rhs -= kdu;
       }
-      r.failure = solve_correction(rhs, du);
-      if (!r.failure.empty()) return r;
+      if (const auto st = solve_correction(rhs, du); st != SolverStatus::ok) {
+        r.failure = detail::cat("linear solver '", Solver::name, "': ", describe(st), " (", dofs_.num_equations(),
+                                " equations, ", assembler_->matrix().nonZeros(), " non-zeros)");
+        r.cut_back_may_help = cut_back_may_help(st);
+        return r;
+      }
       ++r.iterations;
       // Energy norm of the correction, relative to the first one.
       const double e = std::abs(du.dot(rhs));
@@ -444,14 +460,11 @@ class StaticSolver {
     return force_ok && energy_ok;
   }
 
-  /// Factorise the tangent and solve `K du = rhs`; the failure, empty when both succeed.
-  std::string solve_correction(const Eigen::VectorXd& rhs, Eigen::VectorXd& du) {
+  /// Factorise the tangent and solve `K du = rhs`: the status of the first call that failed, or ok.
+  SolverStatus solve_correction(const Eigen::VectorXd& rhs, Eigen::VectorXd& du) {
     const auto fst = timed(timings_.factorization, [&] { return solver_.factorize(assembler_->matrix()); });
     ++timings_.factorizations;
-    const auto st =
-        fst == SolverStatus::ok ? timed(timings_.solve, [&] { return solver_.solve(rhs, du); }) : fst;
-    return st == SolverStatus::ok ? std::string()
-                                  : detail::cat("linear solver '", Solver::name, "': ", to_string(st));
+    return fst == SolverStatus::ok ? timed(timings_.solve, [&] { return solver_.solve(rhs, du); }) : fst;
   }
 
   const PointTable<Dim>* points_;
