@@ -6,6 +6,7 @@
 #include <meld/assemble/assembler.hpp>
 #include <meld/material/j2_finite_strain.hpp>
 #include <meld/mesh/generators.hpp>
+#include <meld/solve/linear_solvers.hpp>
 #include <meld/solve/static_solver.hpp>
 
 #include <map>
@@ -18,11 +19,19 @@ namespace bench {
 
 inline const meld::J2FiniteStrain plate_material({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3});
 
+/// The solver that brings a case to its state: UMFPACK where present (it takes the 151k-equation
+/// F-bar tangents in seconds), else SparseLU; either takes the unsymmetric F-bar tangent.
+#if defined(MELD_HAVE_UMFPACK)
+using CaseSolver = meld::Umfpack;
+#else
+using CaseSolver = meld::SparseLU;
+#endif
+
 struct PlateCase {
   meld::Mesh<3> mesh;
   meld::PointTable<3> points, centres;
   bool fbar = false;
-  std::unique_ptr<meld::StaticSolver<3, meld::J2FiniteStrain, meld::SparseLU>> solver;
+  std::unique_ptr<meld::StaticSolver<3, meld::J2FiniteStrain, CaseSolver>> solver;
   /// An iterate of the third step: the converged displacement extrapolated by the last increment,
   /// so the plastic zone flows (a representative Newton iterate, not an equilibrium state).
   Eigen::VectorXd u_iterate;
@@ -32,7 +41,7 @@ struct PlateCase {
   const meld::PointTable<3>* fbar_centres() const { return fbar ? &centres : nullptr; }
 };
 
-/// The case for the given divisions, solved on first use (SparseLU, which takes either tangent).
+/// The case for the given divisions, solved on first use (with CaseSolver).
 inline PlateCase& plate_case(meld::PlateWithHoleDivisions d, bool fbar) {
   static std::map<std::tuple<int, int, bool>, std::unique_ptr<PlateCase>> cache;
   auto& slot = cache[{d.in_plane, d.layers, fbar}];
@@ -52,7 +61,7 @@ inline PlateCase& plate_case(meld::PlateWithHoleDivisions d, bool fbar) {
                                       meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
                                       meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, 0.15)};
   auto dofs = meld::make_dof_map<3>(m.num_nodes(), bcs);
-  c.solver = std::make_unique<meld::StaticSolver<3, meld::J2FiniteStrain, meld::SparseLU>>(
+  c.solver = std::make_unique<meld::StaticSolver<3, meld::J2FiniteStrain, CaseSolver>>(
       c.points, c.fbar_centres(), std::move(dofs), std::move(bcs), m.nodes, plate_material);
   c.solver->advance(1.0 / 15, 1);
   const Eigen::VectorXd u1 = c.solver->displacement();

@@ -10,6 +10,8 @@
 
 #include <doctest/doctest.h>
 
+#include <cstdlib>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -272,3 +274,125 @@ TEST_CASE("CHOLMOD: a copy forgets the LDL^T fallback's factorisation and keeps 
   CHECK(copy.indefinite());
 }
 #endif
+
+#if defined(MELD_HAVE_UMFPACK)
+
+namespace {
+
+// SuiteSparse's allocator (SuiteSparse_config, SuiteSparse 5: a global struct of function
+// pointers) limited to blocks of at most `limit` bytes while a Scope lives: UMFPACK's numeric
+// factorisation then runs out of memory as it would on a machine without the memory it needs.
+struct SuiteSparseAllocationLimit {
+  static inline std::size_t limit = 0;
+  static void* limited_malloc(std::size_t n) { return n > limit ? nullptr : std::malloc(n); }
+  static void* limited_calloc(std::size_t n, std::size_t size) {
+    return n * size > limit ? nullptr : std::calloc(n, size);
+  }
+  static void* limited_realloc(void* p, std::size_t n) { return n > limit ? nullptr : std::realloc(p, n); }
+  struct Scope {
+    decltype(SuiteSparse_config) saved = SuiteSparse_config;
+    explicit Scope(std::size_t bytes) {
+      limit = bytes;
+      SuiteSparse_config.malloc_func = limited_malloc;
+      SuiteSparse_config.calloc_func = limited_calloc;
+      SuiteSparse_config.realloc_func = limited_realloc;
+    }
+    ~Scope() { SuiteSparse_config = saved; }
+    Scope(const Scope&) = delete;
+    Scope& operator=(const Scope&) = delete;
+  };
+};
+
+}  // namespace
+
+TEST_CASE("UMFPACK (64-bit): every ordering solves, METIS is kept only when cheaper, failures are named") {
+  const Eigen::SparseMatrix<double> K = plate_tangent();
+  Eigen::SparseMatrix<double> U = K;  // unsymmetric, on the same pattern
+  U += 0.2 * Eigen::SparseMatrix<double>(K.triangularView<Eigen::StrictlyUpper>());
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(K.rows(), -1.0, 2.0);
+  const Eigen::VectorXd x = solve_with<meld::SparseLU>(U, b);
+
+  SUBCASE("the orderings") {
+    double flops_amd = 0.0, flops_metis = 0.0;
+    using O = meld::UmfpackOrdering;
+    for (const auto o : {O::amd, O::metis, O::umfpack_default, O::best_of_amd_metis}) {
+      meld::Umfpack s({.ordering = o});
+      CHECK((solve_with(U, b, s) - x).norm() <= 1e-9 * x.norm());
+      REQUIRE(s.analyze(U) == meld::SolverStatus::ok);
+      const double flops = s.statistics()[UMFPACK_FLOPS_ESTIMATE];
+      const double used = s.statistics()[UMFPACK_ORDERING_USED];
+      MESSAGE("ordering " << static_cast<int>(o) << ": UMFPACK used " << used << ", flop estimate " << flops);
+      CHECK(flops > 0.0);
+      if (o == O::amd) {
+        flops_amd = flops;
+        CHECK(used == UMFPACK_ORDERING_AMD);
+      }
+      if (o == O::metis) flops_metis = used == UMFPACK_ORDERING_METIS ? flops : flops_amd;
+      if (o == O::best_of_amd_metis) CHECK(flops == std::min(flops_amd, flops_metis));
+    }
+  }
+  SUBCASE("iterative refinement reads the matrix's values again, and agrees") {
+    meld::Umfpack s({.refinement_steps = 2});
+    CHECK((solve_with(U, b, s) - x).norm() <= 1e-9 * x.norm());
+  }
+  SUBCASE("a singular matrix is factorization_failed") {
+    Eigen::SparseMatrix<double> S = U;
+    for (Eigen::SparseMatrix<double>::InnerIterator it(S, 0); it; ++it) it.valueRef() = 0.0;
+    for (Eigen::Index j = 0; j < S.outerSize(); ++j)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(S, j); it; ++it)
+        if (it.row() == 0) it.valueRef() = 0.0;
+    meld::Umfpack s;
+    REQUIRE(s.analyze(S) == meld::SolverStatus::ok);
+    CHECK(s.factorize(S) == meld::SolverStatus::factorization_failed);
+    Eigen::VectorXd y;
+    CHECK(s.solve(b, y) == meld::SolverStatus::invalid);
+  }
+  SUBCASE("out of memory is out_of_memory, not a singular matrix, and the next factorisation works") {
+    meld::Umfpack s;
+    REQUIRE(s.analyze(U) == meld::SolverStatus::ok);
+    {
+      const SuiteSparseAllocationLimit::Scope limited(64 * 1024);
+      CHECK(s.factorize(U) == meld::SolverStatus::out_of_memory);
+      CHECK(s.statistics()[UMFPACK_STATUS] == UMFPACK_ERROR_out_of_memory);
+    }
+    Eigen::VectorXd y;
+    CHECK(s.solve(b, y) == meld::SolverStatus::invalid);
+    REQUIRE(s.factorize(U) == meld::SolverStatus::ok);
+    REQUIRE(s.solve(b, y) == meld::SolverStatus::ok);
+    CHECK((y - x).norm() <= 1e-9 * x.norm());
+  }
+}
+
+TEST_CASE("a linear solver out of memory stops the load step with an error, not with cut-backs") {
+  meld_test::FeModel<3, meld::J2FiniteStrain, meld::Umfpack> plate(meld::plate_with_hole_mesh(0), true);
+  const auto& m = plate.mesh;
+  auto& solver = plate.build({meld::Dirichlet<3>::fixed("symmetry_x", m.node_set("symmetry_x"), 0),
+                              meld::Dirichlet<3>::fixed("symmetry_y", m.node_set("symmetry_y"), 1),
+                              meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
+                              meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, 0.15)},
+                             meld::J2FiniteStrain({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3}));
+  REQUIRE(solver.advance(1.0 / 15, 1).last.converged);
+  const Eigen::VectorXd u1 = solver.displacement();
+  std::string message;
+  {
+    const SuiteSparseAllocationLimit::Scope limited(64 * 1024);
+    try {
+      solver.advance(2.0 / 15, 2);
+    } catch (const meld::Error& e) {
+      message = e.what();
+    }
+  }
+  MESSAGE(message);
+  CHECK(message.find("step 2") != std::string::npos);
+  CHECK(message.find("linear solver 'umfpack': out_of_memory") != std::string::npos);
+  CHECK(message.find("a smaller step cannot help") != std::string::npos);
+  CHECK(message.find("cut-backs") == std::string::npos);
+  CHECK(solver.load_factor() == doctest::Approx(1.0 / 15));
+  CHECK((solver.displacement() - u1).norm() == 0.0);
+  // With the memory back, the same step goes through from the last converged state.
+  const auto rep = solver.advance(2.0 / 15, 2);
+  CHECK(rep.last.converged);
+  CHECK(rep.cutbacks == 0);
+}
+
+#endif  // MELD_HAVE_UMFPACK

@@ -217,10 +217,10 @@ class StaticSolver {
     if (!b.reached || hopeless) {
       total.converged = false;
       total.cut_back_may_help = !hopeless;
-      total.failure = detail::cat("equilibrium not restored: ", failed.failure, " (after ",
-                                  hopeless ? b.cutbacks : b.cutbacks - 1, " bisections of the out-of-balance force, ",
-                                  mu * 100.0, " % of it removed", hopeless ? "; a smaller stage cannot help" : "",
-                                  ")");
+      total.failure =
+          detail::cat("equilibrium not restored: ", failed.failure, " (after ",
+                      hopeless ? b.cutbacks : b.cutbacks - 1, " bisections of the out-of-balance force, ",
+                      mu * 100.0, " % of it removed", hopeless ? "; a smaller stage cannot help" : "", ")");
       total.residuals = std::move(failed.residuals);
       u_ = u_start;
       state_ = state_start;
@@ -252,8 +252,8 @@ class StaticSolver {
             discard_trial();
             if (!nr.cut_back_may_help) {
               evaluate_forces();
-              raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target, "): ", nr.failure,
-                    " (a smaller step cannot help; the state is the last converged one)");
+              raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target,
+                    "): ", nr.failure, "; a smaller step cannot help, the state is the last converged one");
             }
             failed = std::move(nr);
             return false;
@@ -332,8 +332,9 @@ class StaticSolver {
         rhs -= kdu;
       }
       if (const auto st = solve_correction(rhs, du); st != SolverStatus::ok) {
-        r.failure = detail::cat("linear solver '", Solver::name, "': ", describe(st), " (", dofs_.num_equations(),
-                                " equations, ", assembler_->matrix().nonZeros(), " non-zeros)");
+        r.failure =
+            detail::cat("linear solver '", Solver::name, "': ", describe(st), " (", dofs_.num_equations(),
+                        " equations, ", assembler_->matrix().nonZeros(), " non-zeros)");
         r.cut_back_may_help = cut_back_may_help(st);
         return r;
       }

@@ -1,0 +1,148 @@
+// Unsymmetric direct solvers on large F-bar plate tangents (issue 14): the cost of one Newton
+// iteration (numerical factorisation with the analysis reused, then one solve) and of the symbolic
+// analysis (once per sparsity pattern), side by side in one program. The plate with a hole at
+// divisions {3, 4} / {5, 6} / {8, 9}: 10.6k / 41k / 151k equations, tangent at an iterate of the
+// third load step (benchmarks/plate_case.hpp), F-bar (unsymmetric).
+//   BM_Scale/<solver>/<equations>/iteration   factorize + solve
+//   BM_Scale/<solver>/<equations>/analyze     symbolic analysis
+// solver = umfpack (meld::Umfpack: the 64-bit interface, AMD or METIS, whichever is cheaper),
+// umfpack_2 (the same with two BLAS threads), umfpack_amd (the same with AMD only), umfpack_legacy (the
+// policy before issue 14: Eigen's UmfPackLU on the 32-bit interface with UMFPACK's default ordering, AMD), lu
+// (Eigen's SparseLU, 10.6k only). Counters: equations, nnz, flops (UMFPACK's estimate), peak_MB (UMFPACK's
+// peak memory of the factorisation), rel_residual. Large cases take minutes to set up; filter them:
+//   meld_bench_scale --benchmark_filter='/41'
+
+#include "plate_case.hpp"
+
+#include <meld/solve/linear_solvers.hpp>
+
+#include <benchmark/benchmark.h>
+
+#include <map>
+#include <string>
+#include <type_traits>
+#include <utility>
+
+#if defined(MELD_HAVE_UMFPACK)
+#include <Eigen/UmfPackSupport>
+#endif
+
+namespace {
+
+struct System {
+  Eigen::SparseMatrix<double> K;
+  Eigen::VectorXd b;
+};
+
+const System& plate_system(meld::PlateWithHoleDivisions d) {
+  static std::map<std::pair<int, int>, System> cache;
+  auto it = cache.find({d.in_plane, d.layers});
+  if (it != cache.end()) return it->second;
+  bench::PlateCase& c = bench::plate_case(d, true);
+  meld::Assembler<3> asmb(c.points, c.fbar_centres(), c.dofs());
+  auto trial = c.states();
+  Eigen::VectorXd f;
+  asmb.assemble(bench::plate_material, c.u_iterate, c.states(), trial, f);
+  return cache[{d.in_plane, d.layers}] = System{asmb.matrix(), -c.dofs().restrict(f)};
+}
+
+#if defined(MELD_HAVE_UMFPACK)
+/// meld::Umfpack as it was before issue 14, for the comparison: Eigen's UmfPackLU on an `int`
+/// matrix (UMFPACK's 32-bit interface), the symmetric strategy, UMFPACK's default ordering (AMD),
+/// no iterative refinement.
+class UmfpackLegacy
+    : public meld::detail::DirectSolver<UmfpackLegacy, Eigen::UmfPackLU<Eigen::SparseMatrix<double>>,
+                                        meld::UmfpackParams> {
+ public:
+  static constexpr std::string_view name = "umfpack_legacy";
+  static constexpr bool symmetric_only = false;
+  using DirectSolver::DirectSolver;
+
+ private:
+  friend DirectSolver;
+  static void configure(Engine& s, const Params& p) {
+    s.umfpackControl()(UMFPACK_STRATEGY) = UMFPACK_STRATEGY_SYMMETRIC;
+    s.umfpackControl()(UMFPACK_IRSTEP) = p.refinement_steps;
+  }
+};
+
+struct UmfpackAmd : meld::Umfpack {
+  UmfpackAmd() : meld::Umfpack({.ordering = meld::UmfpackOrdering::amd}) {}
+};
+struct UmfpackTwoThreads : meld::Umfpack {
+  UmfpackTwoThreads() : meld::Umfpack({.blas_threads = 2}) {}
+};
+#endif
+
+enum class Phase { iteration, analyze };
+
+template <class Solver>
+void BM_Scale(benchmark::State& st, meld::PlateWithHoleDivisions d, Phase phase) {
+  const System& sys = plate_system(d);
+  Solver s;
+  Eigen::VectorXd x;
+  s.analyze(sys.K);
+  if (const auto f = s.factorize(sys.K); f != meld::SolverStatus::ok) {
+    st.SkipWithError(("factorisation failed: " + std::string(meld::describe(f))).c_str());
+    return;
+  }
+  if (s.solve(sys.b, x) != meld::SolverStatus::ok) {
+    st.SkipWithError("the solve failed");
+    return;
+  }
+  for (auto _ : st) {
+    meld::SolverStatus r = meld::SolverStatus::ok;
+    if (phase == Phase::analyze) {
+      r = s.analyze(sys.K);
+    } else {
+      r = s.factorize(sys.K);
+      if (r == meld::SolverStatus::ok) r = s.solve(sys.b, x);
+    }
+    if (r != meld::SolverStatus::ok) {
+      st.SkipWithError("a repeated call failed");
+      return;
+    }
+    benchmark::DoNotOptimize(x.data());
+  }
+  st.counters["equations"] = static_cast<double>(sys.K.rows());
+  st.counters["nnz"] = static_cast<double>(sys.K.nonZeros());
+  if (phase == Phase::iteration) st.counters["rel_residual"] = (sys.K * x - sys.b).norm() / sys.b.norm();
+#if defined(MELD_HAVE_UMFPACK)
+  if constexpr (std::is_base_of_v<meld::Umfpack, Solver>) {
+    if (phase == Phase::iteration) {
+      const auto& info = s.statistics();
+      st.counters["peak_MB"] = info[UMFPACK_PEAK_MEMORY] * info[UMFPACK_SIZE_OF_UNIT] / 1.0e6;
+      st.counters["flops"] = info[UMFPACK_FLOPS];
+      st.counters["metis"] = info[UMFPACK_ORDERING_USED] == UMFPACK_ORDERING_METIS ? 1.0 : 0.0;
+    }
+  }
+#endif
+}
+
+template <class Solver>
+void register_solver(const std::string& label, meld::PlateWithHoleDivisions d, const std::string& size) {
+  for (const auto& [name, phase] :
+       {std::pair{"iteration", Phase::iteration}, std::pair{"analyze", Phase::analyze}})
+    benchmark::RegisterBenchmark(("BM_Scale/" + label + "/" + size + "/" + name).c_str(),
+                                 [d, phase = phase](benchmark::State& st) { BM_Scale<Solver>(st, d, phase); })
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime()
+        ->Iterations(phase == Phase::analyze ? 1 : 2);
+}
+
+[[maybe_unused]] const bool registered = [] {
+  const std::pair<meld::PlateWithHoleDivisions, const char*> sizes[] = {
+      {{3, 4}, "10k"}, {{5, 6}, "41k"}, {{8, 9}, "151k"}};
+  for (const auto& [d, size] : sizes) {
+#if defined(MELD_HAVE_UMFPACK)
+    register_solver<meld::Umfpack>("umfpack", d, size);
+    register_solver<UmfpackTwoThreads>("umfpack_2", d, size);
+    register_solver<UmfpackAmd>("umfpack_amd", d, size);
+    register_solver<UmfpackLegacy>("umfpack_legacy", d, size);
+#endif
+    if (d.in_plane == 3) register_solver<meld::SparseLU>("lu", d, size);
+  }
+  return true;
+}();
+
+}  // namespace
