@@ -141,7 +141,8 @@ class HybridSolver {
   }
 
   /// One step of the adaptive procedure: solve to `lambda`; then, if params.adapt.enabled,
-  /// estimate the error of the step and, where `eta > eta_bar`, adapt (HybridSolver::adapt). With
+  /// estimate the error of the step and, where `eta > eta_bar`, adapt (HybridSolver::adapt) unless
+  /// the marked cells are too few for now (meld::adaptation_deferred, AdaptParams::min_batch). With
   /// adaptivity off the error is still estimated (for the report) when `estimate` is true.
   AdaptiveStepReport advance(double lambda, int step, bool estimate = true) {
     AdaptiveStepReport r;
@@ -155,6 +156,10 @@ class HybridSolver {
         r.marked = static_cast<Index>(est.marked.size());
       }
       if (!params_.adapt.enabled || est.marked.empty()) break;
+      if (adaptation_deferred(est, params_.adapt)) {
+        r.deferred = static_cast<Index>(est.marked.size());
+        break;
+      }
       const AdaptReport a = adapt(est, step);
       r.adapt += a;
       if (!a.changed) break;

@@ -14,6 +14,7 @@
 #include <doctest/doctest.h>
 
 #include <random>
+#include <tuple>
 
 using namespace meld;
 
@@ -272,4 +273,62 @@ TEST_CASE(
   CHECK(Solver::Params{}.adapt.transfer == HistoryTransfer::spatial);
   CHECK(deviation(HistoryTransfer::spatial) < 1e-8);
   CHECK(deviation(HistoryTransfer::referential) < 1e-8);
+}
+
+TEST_CASE("adaptive: a handful of marked cells near eta_bar waits for a larger batch") {
+  SUBCASE("the rule") {
+    ErrorEstimate est;
+    est.error2 = Eigen::VectorXd::Ones(200);
+    est.marked = {7};
+    AdaptParams p;
+    p.error.eta_bar = 25.0;
+    est.eta = 26.0;
+    CHECK(adaptation_deferred(est, p));  // 1 of 200 cells < 1 %, eta within 10 % of eta_bar
+    est.eta = 27.4;
+    CHECK(adaptation_deferred(est, p));
+    est.eta = 27.6;
+    CHECK_FALSE(adaptation_deferred(est, p));  // eta more than 10 % over eta_bar: adapt
+    est.eta = 26.0;
+    est.marked = {7, 8};
+    CHECK_FALSE(adaptation_deferred(est, p));  // 2 of 200 = 1 %: a batch
+    est.marked = {7};
+    p.min_batch = 0.0;
+    CHECK_FALSE(adaptation_deferred(est, p));  // DESIGN.md 7 as written
+    est.marked.clear();
+    p.min_batch = 1.0;
+    CHECK_FALSE(adaptation_deferred(est, p));  // nothing marked, nothing deferred
+  }
+  SUBCASE("advance() defers, and adapts without the batch") {
+    using Plate = HybridSolver<3, CubicSpline, MaxEnt, J2FiniteStrain, SparseLU>;
+    const auto run_first_step = [](double min_batch) {
+      Plate::Params p;
+      p.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
+      p.adapt.limits.max_level = 1;
+      p.adapt.error.eta_bar = 5.0;    // below the first step's estimate, so cells are marked
+      p.adapt.min_batch = min_batch;  // 1: every marking is "too small"
+      p.adapt.batch_margin = 1.0e6;   // and eta is always "near" eta_bar
+      Plate s(plate_with_hole_mesh(0), p);
+      s.fix("symmetry_x", 0);
+      s.fix("symmetry_y", 1);
+      s.fix("symmetry_z", 2);
+      s.prescribe("load", 1, 0.15);
+      const Index nodes = s.num_nodes();
+      const auto r = s.advance(1.0 / 15, 1);
+      REQUIRE(r.estimated);
+      REQUIRE(r.eta > 5.0);
+      REQUIRE(r.marked > 0);
+      return std::tuple{r, nodes, s.num_nodes(), s.num_efg_cells()};
+    };
+    const auto [deferred, n0, n1, efg1] = run_first_step(1.0);
+    MESSAGE("eta ", deferred.eta, " %, ", deferred.marked, " marked");
+    CHECK(deferred.deferred == deferred.marked);
+    CHECK_FALSE(deferred.adapt.changed);
+    CHECK(n1 == n0);
+    CHECK(efg1 == 0);
+    const auto [adapted, m0, m1, efg2] = run_first_step(0.0);
+    CHECK(adapted.deferred == 0);
+    CHECK(adapted.adapt.changed);
+    CHECK(efg2 > 0);
+    CHECK(adapted.eta == doctest::Approx(deferred.eta).epsilon(1e-12));
+  }
 }

@@ -57,7 +57,26 @@ struct AdaptParams {
   HistoryTransfer transfer = HistoryTransfer::spatial;
   /// Adaptation rounds per step (each: estimate, adapt, equilibrium); 1 as in DESIGN.md 1.
   int rounds = 1;
+  /// A minimum batch against churn: while eta is within `batch_margin` of eta_bar
+  /// (eta <= (1 + batch_margin) eta_bar), an adaptation that would act on fewer than `min_batch`
+  /// of all elements and cells is deferred (meld::adaptation_deferred). Near eta_bar every step
+  /// otherwise marks a handful of cells, and each such adaptation costs a rebuild and an
+  /// equilibrium of 8-23 iterations for a few nodes (the footing with 5000 nodes allowed: 4
+  /// adaptations of 1-5 cells in its last 7 steps, docs/benchmarks.md). 0 gives DESIGN.md 7's rule
+  /// as written: adapt whenever a cell is marked.
+  double min_batch = 0.01;
+  double batch_margin = 0.1;  ///< see min_batch
 };
+
+/// Whether the adaptation that `est` marks waits for a larger batch (AdaptParams::min_batch): fewer
+/// marked cells than `min_batch` of all elements and cells, and eta at most `1 + batch_margin`
+/// times eta_bar. False when nothing is marked.
+inline bool adaptation_deferred(const ErrorEstimate& est, const AdaptParams& p) {
+  if (est.marked.empty()) return false;
+  const double cells = static_cast<double>(est.error2.size());
+  return static_cast<double>(est.marked.size()) < p.min_batch * cells &&
+         est.eta <= (1.0 + p.batch_margin) * p.error.eta_bar;
+}
 
 /// What one adaptation (conversion, refinement, closure, transfer, equilibrium) did.
 struct AdaptReport {
@@ -85,6 +104,8 @@ struct AdaptiveStepReport {
   bool estimated = false;
   double eta = 0.0;  ///< global relative error of the step, percent (if estimated)
   Index marked = 0;
+  /// marked cells left for a later step because they were too few (meld::adaptation_deferred)
+  Index deferred = 0;
   AdaptReport adapt;  ///< all adaptation rounds of the step together
   int iterations() const { return solve.iterations + adapt.equilibrium.iterations; }
 };
