@@ -156,8 +156,9 @@ class HybridSolver {
         r.marked = static_cast<Index>(est.marked.size());
       }
       if (!params_.adapt.enabled || est.marked.empty()) break;
-      if (adaptation_deferred(est, params_.adapt)) {
-        r.deferred = static_cast<Index>(est.marked.size());
+      const Index actionable = actionable_cells(est, discretisation(), params_.adapt.limits);
+      if (adaptation_deferred(est, actionable, params_.adapt)) {
+        r.deferred = actionable;
         break;
       }
       const AdaptReport a = adapt(est, step);

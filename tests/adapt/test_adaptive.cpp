@@ -279,24 +279,32 @@ TEST_CASE("adaptive: a handful of marked cells near eta_bar waits for a larger b
   SUBCASE("the rule") {
     ErrorEstimate est;
     est.error2 = Eigen::VectorXd::Ones(200);
-    est.marked = {7};
+    est.marked = {7, 8, 9};
     AdaptParams p;
     p.error.eta_bar = 25.0;
     est.eta = 26.0;
-    CHECK(adaptation_deferred(est, p));  // 1 of 200 cells < 1 %, eta within 10 % of eta_bar
+    CHECK(adaptation_deferred(est, 1, p));  // 1 of 200 cells < 1 %, eta within 10 % of eta_bar
     est.eta = 27.4;
-    CHECK(adaptation_deferred(est, p));
+    CHECK(adaptation_deferred(est, 1, p));
     est.eta = 27.6;
-    CHECK_FALSE(adaptation_deferred(est, p));  // eta more than 10 % over eta_bar: adapt
+    CHECK_FALSE(adaptation_deferred(est, 1, p));  // eta more than 10 % over eta_bar: adapt
     est.eta = 26.0;
-    est.marked = {7, 8};
-    CHECK_FALSE(adaptation_deferred(est, p));  // 2 of 200 = 1 %: a batch
-    est.marked = {7};
+    CHECK_FALSE(adaptation_deferred(est, 2, p));  // 2 of 200 = 1 %: a batch
+    CHECK_FALSE(adaptation_deferred(est, 0, p));  // nothing to change, nothing deferred
     p.min_batch = 0.0;
-    CHECK_FALSE(adaptation_deferred(est, p));  // DESIGN.md 7 as written
-    est.marked.clear();
-    p.min_batch = 1.0;
-    CHECK_FALSE(adaptation_deferred(est, p));  // nothing marked, nothing deferred
+    CHECK_FALSE(adaptation_deferred(est, 1, p));  // DESIGN.md 7 as written
+  }
+  SUBCASE("a marked cell at the deepest level is not actionable") {
+    Discretisation<2> layout;
+    layout.is_efg = {0, 1, 1, 1};
+    layout.level = {0, 0, 1, 2};
+    ErrorEstimate est;
+    est.error2 = Eigen::VectorXd::Ones(4);
+    est.marked = {0, 1, 2, 3};
+    CHECK(actionable_cells(est, layout, {.max_level = 2}) == 3);
+    CHECK(actionable_cells(est, layout, {.max_level = 1}) == 2);
+    est.marked = {3};
+    CHECK(actionable_cells(est, layout, {.max_level = 2}) == 0);
   }
   SUBCASE("advance() defers, and adapts without the batch") {
     using Plate = HybridSolver<3, CubicSpline, MaxEnt, J2FiniteStrain, SparseLU>;

@@ -59,7 +59,8 @@ struct AdaptParams {
   int rounds = 1;
   /// A minimum batch against churn: while eta is within `batch_margin` of eta_bar
   /// (eta <= (1 + batch_margin) eta_bar), an adaptation that would act on fewer than `min_batch`
-  /// of all elements and cells is deferred (meld::adaptation_deferred). Near eta_bar every step
+  /// of all elements and cells (marked cells at max_level do not count: they stay as they are) is
+  /// deferred (meld::adaptation_deferred). Near eta_bar every step
   /// otherwise marks a handful of cells, and each such adaptation costs a rebuild and an
   /// equilibrium of 8-23 iterations for a few nodes (the footing with 5000 nodes allowed: 4
   /// adaptations of 1-5 cells in its last 7 steps, docs/benchmarks.md). 0 gives DESIGN.md 7's rule
@@ -68,13 +69,25 @@ struct AdaptParams {
   double batch_margin = 0.1;  ///< see min_batch
 };
 
-/// Whether the adaptation that `est` marks waits for a larger batch (AdaptParams::min_batch): fewer
-/// marked cells than `min_batch` of all elements and cells, and eta at most `1 + batch_margin`
-/// times eta_bar. False when nothing is marked.
-inline bool adaptation_deferred(const ErrorEstimate& est, const AdaptParams& p) {
-  if (est.marked.empty()) return false;
+/// The marked cells of `est` that an adaptation would change: FE elements (converted) and EFG
+/// cells below `limits.max_level` (refined); a marked cell at the deepest level stays as it is.
+template <int Dim, class Cell>
+Index actionable_cells(const ErrorEstimate& est, const Discretisation<Dim, Cell>& layout,
+                       const RefinementLimits& limits) {
+  Index n = 0;
+  for (const Index c : est.marked) {
+    const auto k = static_cast<std::size_t>(c);
+    n += !layout.is_efg[k] || layout.level[k] < limits.max_level;
+  }
+  return n;
+}
+
+/// Whether the adaptation that `est` marks waits for a larger batch (AdaptParams::min_batch): it
+/// would change `actionable` cells (meld::actionable_cells), fewer than `min_batch` of all
+/// elements and cells but at least one, and eta is at most `1 + batch_margin` times eta_bar.
+inline bool adaptation_deferred(const ErrorEstimate& est, Index actionable, const AdaptParams& p) {
   const double cells = static_cast<double>(est.error2.size());
-  return static_cast<double>(est.marked.size()) < p.min_batch * cells &&
+  return actionable > 0 && static_cast<double>(actionable) < p.min_batch * cells &&
          est.eta <= (1.0 + p.batch_margin) * p.error.eta_bar;
 }
 
@@ -104,7 +117,8 @@ struct AdaptiveStepReport {
   bool estimated = false;
   double eta = 0.0;  ///< global relative error of the step, percent (if estimated)
   Index marked = 0;
-  /// marked cells left for a later step because they were too few (meld::adaptation_deferred)
+  /// cells an adaptation would have changed, left for a later step because they were too few
+  /// (meld::adaptation_deferred); 0 when the step adapted or nothing was marked
   Index deferred = 0;
   AdaptReport adapt;  ///< all adaptation rounds of the step together
   int iterations() const { return solve.iterations + adapt.equilibrium.iterations; }
