@@ -37,6 +37,8 @@ void print_progress(const Options& o, const meld::io::StepRow& row, const meld::
               (rep.adapt.resolved ? ", step solved again" : "") + "]";
   if (rep.adapt.rejected)
     changes = "  [adaptation rejected, previous discretisation kept: " + rep.adapt.failure + "]";
+  if (rep.deferred > 0)
+    changes = "  [" + std::to_string(rep.deferred) + " marked cells deferred: fewer than the minimum batch]";
   std::printf(
       "step %3d/%d  load %.5g  reaction %.6g  newton %2d  residual %.2e%s  eta %s  nodes %ld  fe %ld  "
       "efg %ld  %.2f s%s\n",

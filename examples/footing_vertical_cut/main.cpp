@@ -113,8 +113,10 @@ example::RunResult run(const example::Options& o) {
 int main(int argc, char** argv) {
   example::Options defaults;
   defaults.output = "footing_vertical_cut_output";
-  // The footing edge is singular: eta stays near 40 % and the marking keeps asking for nodes there;
-  // the cap keeps a default run near the seed's final stage (2950 nodes) and its cost at minutes.
-  defaults.max_nodes = 2000;
+  // The footing edge is singular and the marking keeps asking for nodes there; the cap allows the
+  // seed's final stage (2950 nodes) and keeps the cost at minutes. With F-bar the default run stops
+  // on its own at 2278 nodes (eta 24-26 % from step 4 on, and the minimum batch defers the few
+  // cells marked later).
+  defaults.max_nodes = 3000;
   return example::main(argc, argv, defaults, labels(), run);
 }
