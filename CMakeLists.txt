@@ -24,6 +24,7 @@ option(MELD_BUILD_BENCHMARKS "Build the Google Benchmark programs" ${PROJECT_IS_
 option(MELD_ENABLE_OPENMP "Use OpenMP where it is found" ON)
 option(MELD_ENABLE_CHOLMOD "Offer the CHOLMOD linear solver (SuiteSparse) where it is found" ON)
 option(MELD_ENABLE_UMFPACK "Offer the UMFPACK linear solver (SuiteSparse) where it is found" ON)
+option(MELD_ENABLE_PETSC "Offer the PETSc linear solver (MUMPS, GAMG, BoomerAMG; needs MPI) where it is found" ON)
 option(MELD_SANITIZE "Build tests/examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 
 # --- dependencies -------------------------------------------------------------------------------
@@ -50,7 +51,8 @@ if(MELD_ENABLE_OPENMP)
   endif()
 endif()
 
-# Optional backends of the linear-solver policies, one CMake component each (cmake/meldFindSuiteSparse.cmake):
+# Optional backends of the linear-solver policies, one CMake component each (cmake/meldFindSuiteSparse.cmake,
+# and for meld::petsc cmake/meldFindPetsc.cmake below):
 # meld::cholmod and meld::umfpack carry SuiteSparse and MELD_HAVE_CHOLMOD / MELD_HAVE_UMFPACK; meld::meld
 # does not. Silently off when not found. MELD_BACKEND_TARGETS lists those found, for meld's own tests,
 # examples and benchmarks; MELD_OPTIONAL_COMPONENTS those the installed config offers (it finds them
@@ -70,7 +72,20 @@ foreach(component IN LISTS MELD_SUITESPARSE_COMPONENTS)
     endif()
   endif()
 endforeach()
-message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}, UMFPACK ${MELD_WITH_UMFPACK}")
+# The PETSc backend (cmake/meldFindPetsc.cmake): meld::petsc carries PETSc, MPI and MELD_HAVE_PETSC.
+include(meldFindPetsc)
+set(MELD_WITH_PETSC OFF)
+if(MELD_ENABLE_PETSC)
+  list(APPEND MELD_OPTIONAL_COMPONENTS petsc)
+  meld_find_petsc()
+  meld_add_petsc_component()
+  if(TARGET meld::petsc)
+    set(MELD_WITH_PETSC ON)
+    list(APPEND MELD_BACKEND_TARGETS meld::petsc)
+  endif()
+endif()
+message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}, UMFPACK ${MELD_WITH_UMFPACK}, "
+               "PETSc ${MELD_WITH_PETSC}")
 
 # --- private development target: warnings and sanitizers for our own binaries ----------------------
 add_library(meld_dev INTERFACE)
@@ -99,6 +114,7 @@ install(FILES
   ${CMAKE_CURRENT_BINARY_DIR}/meldConfigVersion.cmake
   cmake/meldFindNanoflann.cmake
   cmake/meldFindSuiteSparse.cmake
+  cmake/meldFindPetsc.cmake
   DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
 
 # --- tests, examples, benchmarks ------------------------------------------------------------------

@@ -24,9 +24,20 @@ foreach(folder core geometry approx mesh fe material assemble solve efg adapt hy
   meld_add_test_folder(${folder})
 endforeach()
 
+# The PETSc policy (meld::petsc): one executable with its own main, which initialises PETSc around
+# doctest as an application does. Open MPI busy-waits on a loaded machine unless told to yield.
+if(TARGET meld::petsc)
+  add_executable(meld_test_petsc petsc/main.cpp petsc/test_petsc.cpp)
+  target_link_libraries(meld_test_petsc PRIVATE meld_dev doctest::doctest ${MELD_BACKEND_TARGETS})
+  target_include_directories(meld_test_petsc PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(meld_test_petsc PRIVATE MELD_ENABLE_ASSERTS=1)
+  doctest_discover_tests(meld_test_petsc TEST_PREFIX "petsc: "
+                         PROPERTIES LABELS petsc ENVIRONMENT OMPI_MCA_mpi_yield_when_idle=1)
+endif()
+
 add_subdirectory(failtest)
 add_subdirectory(headers)
-# The optional headers (solve/cholmod.hpp, solve/umfpack.hpp) compile on their own with their backends.
+# The optional headers (solve/cholmod.hpp, solve/umfpack.hpp, solve/petsc.hpp) compile on their own with their backends.
 if(TARGET meld_header_check)
   target_link_libraries(meld_header_check PRIVATE ${MELD_BACKEND_TARGETS})
 endif()

@@ -1,13 +1,15 @@
 #pragma once
 /// @file
 /// The policy contracts of meld, each written once as a C++20 concept: WeightFunction,
-/// ShapeFunctionFamily, ConstitutiveModel, LinearSolver, and the optional history-transfer hook
-/// SpatialHistoryTransfer. Each concept lists every member the library calls on a policy, so a
-/// policy that satisfies it compiles everywhere the library uses it. Small concepts are layered
-/// into the big ones (Policy, RadialKernel, ShapeEvaluation, MaterialHistory, StressUpdate,
+/// ShapeFunctionFamily, ConstitutiveModel, LinearSolver, and the optional hooks
+/// SpatialHistoryTransfer (history transfer) and DofLayoutAware (a linear solver told the DOF
+/// layout). Each concept lists every member the library calls on a policy, so a policy that
+/// satisfies it compiles everywhere the library uses it. Small concepts are layered into the big
+/// ones (Policy, RadialKernel, ShapeEvaluation, MaterialHistory, StressUpdate,
 /// DeclaresTangentSymmetry).
 /// docs/concepts.md says in prose what every member must do.
 
+#include <meld/core/dof_layout.hpp>
 #include <meld/core/material_response.hpp>
 #include <meld/core/shape_values.hpp>
 #include <meld/core/solver_status.hpp>
@@ -214,6 +216,18 @@ concept LinearSolver = std::move_constructible<S> && Policy<S> &&
   { s.analyze(K) } -> std::same_as<SolverStatus>;
   { s.factorize(K) } -> std::same_as<SolverStatus>;
   { s.solve(b, x) } -> std::same_as<SolverStatus>;
+};
+
+/// The optional DOF-layout hook of a LinearSolver: `s.set_dof_layout(layout)` tells the solver how
+/// the equations of the reduced system sit on the nodes (meld::DofLayout: dimension, node
+/// coordinates, the equation of each DOF or -1). StaticSolver calls it, when the policy has it,
+/// before its first `analyze` and whenever its DOF map is new; the layout then describes every
+/// matrix until the next call. A policy must still solve a system whose size does not match its
+/// layout (it then works on the reduced system alone). meld::Petsc uses it to keep the node blocks
+/// and the rigid-body modes for algebraic multigrid. docs/concepts.md#doflayoutaware.
+template <class S>
+concept DofLayoutAware = LinearSolver<S> && requires(S s, const DofLayout& layout) {
+  { s.set_dof_layout(layout) } -> std::same_as<void>;
 };
 
 }  // namespace meld

@@ -50,6 +50,9 @@ using LinearSolverList = decltype(TypeList<SimplicialLDLT, SparseLU, ConjugateGr
 #if defined(MELD_HAVE_UMFPACK)
                                   + TypeList<Umfpack>{}
 #endif
+#if defined(MELD_HAVE_PETSC)
+                                  + TypeList<Petsc>{}
+#endif
 );
 
 template <class... S>
@@ -74,8 +77,8 @@ decltype(auto) dispatch_linear_solver(std::string_view name, F& f, TypeList<S, R
 }  // namespace detail
 
 /// The names (`S::name`) of the linear solvers compiled into this build: ldlt, lu, cg, then
-/// cholmod and umfpack where their CMake components are linked (MELD_HAVE_CHOLMOD,
-/// MELD_HAVE_UMFPACK).
+/// cholmod, umfpack and petsc where their CMake components are linked (MELD_HAVE_CHOLMOD,
+/// MELD_HAVE_UMFPACK, MELD_HAVE_PETSC).
 inline constexpr auto linear_solver_names = detail::names_of(detail::LinearSolverList{});
 
 /// Whether `name` is one of linear_solver_names ("auto" is not).

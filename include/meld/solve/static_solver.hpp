@@ -125,6 +125,7 @@ class StaticSolver {
     f_int_.setZero(dofs_.num_dofs());
     state_.assign(static_cast<std::size_t>(points_->size()), material_.initial_state());
     trial_ = state_;
+    share_dof_layout();
     solver_.analyze(assembler_->matrix());
   }
 
@@ -355,6 +356,19 @@ class StaticSolver {
   }
 
  private:
+  /// Tell a solver with the optional DofLayoutAware hook how the equations sit on the nodes
+  /// (constructor: the DOF map of an engine never changes; a new discretisation is a new engine).
+  void share_dof_layout() {
+    if constexpr (DofLayoutAware<Solver>) {
+      DofLayout layout;
+      layout.dim = Dim;
+      layout.coordinates = X_;
+      layout.equation.resize(static_cast<std::size_t>(dofs_.num_dofs()));
+      for (Index d = 0; d < dofs_.num_dofs(); ++d) layout.equation[static_cast<std::size_t>(d)] = dofs_.eq(d);
+      solver_.set_dof_layout(layout);
+    }
+  }
+
   /// Seconds of `f()` added to `seconds`; returns what f returns.
   template <class F>
   static auto timed(double& seconds, F f) {

@@ -1,0 +1,708 @@
+#pragma once
+/// @file
+/// meld::Petsc, the linear-solver policy on PETSc (KSP): MUMPS LU or LDL^T by default, GMRES with
+/// GAMG (rigid-body near-null space) or hypre BoomerAMG for the largest models; and
+/// meld::PetscSession, which initialises and finalises PETSc for an application.
+/// Optional: declared where MELD_HAVE_PETSC is defined, which the CMake target meld::petsc does
+/// (`find_package(meld COMPONENTS petsc)`) along with PETSc's and MPI's include paths and libraries;
+/// elsewhere this header is empty, so it may be included unconditionally.
+///
+/// The application initialises PETSc (a meld::PetscSession in main(), or PetscInitialize) before
+/// the first call of a Petsc solver and finalises it after the last solver is destroyed; a solver
+/// used outside that window makes no PETSc call and reports SolverStatus::invalid.
+/// docs/design.md#petsc describes the options, the defaults and the rules.
+
+#if defined(MELD_HAVE_PETSC)
+
+#include <meld/core/concepts.hpp>
+#include <meld/core/dof_layout.hpp>
+#include <meld/core/error.hpp>
+#include <meld/solve/direct_solver.hpp>
+
+#include <petscksp.h>
+
+#include <Eigen/SparseCore>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <string_view>
+#include <utility>
+#include <vector>
+
+namespace meld {
+
+/// PETSc (and MPI) for the lifetime of the object: PetscInitialize in the constructor,
+/// PetscFinalize in the destructor, both only when PETSc was not initialised before (a session
+/// inside an application that initialised PETSc itself does nothing). PETSc reads its options
+/// database from the arguments given here (`-ksp_type gmres`, `-meld_pc_type gamg`, ...).
+/// Raises meld::Error when PETSc cannot be initialised.
+class PetscSession {
+ public:
+  /// No command-line options.
+  PetscSession() : PetscSession(std::vector<std::string>{}) {}
+  /// The PETSc options, one word per element: `{"-ksp_type", "gmres", "-ksp_monitor"}`.
+  explicit PetscSession(std::vector<std::string> options) : words_(std::move(options)) {
+    words_.insert(words_.begin(), "meld");
+    start();
+  }
+  /// The program's command line, as PetscInitialize reads it (every word that PETSc knows is an
+  /// option; the others are ignored).
+  PetscSession(int argc, char** argv) : words_(argv, argv + argc) { start(); }
+  PetscSession(const PetscSession&) = delete;
+  PetscSession& operator=(const PetscSession&) = delete;
+  ~PetscSession() {
+    if (owner_) PetscFinalize();
+  }
+
+  /// Whether this session initialised PETSc (and finalises it).
+  bool owner() const { return owner_; }
+
+ private:
+  void start() {
+    PetscBool up = PETSC_FALSE;
+    PetscInitialized(&up);
+    if (up) return;
+    for (auto& w : words_) argv_.push_back(w.data());
+    argv_.push_back(nullptr);
+    int argc = static_cast<int>(words_.size());
+    char** argv = argv_.data();
+    if (PetscInitialize(&argc, &argv, nullptr, nullptr) != 0) raise("PETSc could not be initialised");
+    owner_ = true;
+  }
+
+  std::vector<std::string> words_;
+  std::vector<char*> argv_;  // kept alive: PETSc keeps the arguments it was given
+  bool owner_ = false;
+};
+
+/// Parameters of meld::Petsc.
+///
+/// The typed fields choose the method; PETSc's options database refines it. The solver reads the
+/// options under its `prefix` (`-meld_ksp_type`, `-meld_pc_type`, `-meld_mat_mumps_icntl_14`, ...)
+/// and, with `global_options`, first the same options without the prefix (`-ksp_type`,
+/// `-pc_type`, ...), so a command line written for a plain PETSc program applies; the prefixed
+/// ones win. `options` are applied under the prefix for this solver only, above both.
+struct PetscParams {
+  enum class Method {
+    mumps,  ///< direct: KSPPREONLY + LU (or Cholesky, `symmetric`) by MUMPS
+    gamg,   ///< GMRES (right preconditioned) + PETSc GAMG, rigid-body near-null space from the layout
+    hypre,  ///< GMRES (right preconditioned) + hypre BoomerAMG, HMIS coarsening, ext+i interpolation
+  };
+  Method method = Method::mumps;
+  /// The matrix is symmetric: MUMPS LDL^T (Cholesky with SYM = 2, negative pivots allowed: the
+  /// tangent past a limit point is indefinite) instead of LU. Ignored by the Krylov methods.
+  bool symmetric = false;
+  /// Options-database prefix of this solver (the KSP, its PC and the factor matrix).
+  std::string prefix = "meld_";
+  /// Read the unprefixed options too (before the prefixed ones).
+  bool global_options = true;
+  /// PETSc options for this solver, written without the prefix: "-ksp_max_it 50 -pc_gamg_threshold 0.01".
+  std::string options{};
+
+  // Krylov methods (gamg, hypre)
+  /// Relative tolerance of the Krylov solve (true residual, |b - K x| <= rtol |b|): the lower bound of
+  /// the forcing term, and the tolerance itself without `forcing`.
+  double rtol = 1e-10;
+  /// Upper bound of the forcing term (the first solve of a load step).
+  double rtol_max = 1e-4;
+  /// Eisenstat-Walker forcing: the tolerance of the k-th solve is
+  /// `clamp(0.9 (|b_k| / |b_{k-1}|)^2, rtol, rtol_max)` (docs/design.md#petsc).
+  bool forcing = true;
+  int max_iterations = 1000;
+  int gmres_restart = 100;
+  /// Keep the AMG hierarchy across factorisations while it converges well: it is rebuilt when a
+  /// solve's convergence rate (decades of residual per iteration) falls below `reuse_rate` times the
+  /// rate of the first solve after the last rebuild, or when a solve with it fails.
+  bool reuse = true;
+  double reuse_rate = 0.5;
+};
+
+/// A LinearSolver on PETSc's KSP (single process: PETSC_COMM_SELF; see docs/design.md#petsc).
+///
+/// - Assembly: the matrix is a PETSc AIJ matrix filled by COO insertion (MatSetPreallocationCOO
+///   once per sparsity pattern, MatSetValuesCOO per factorisation), so the symbolic work (the COO
+///   map, MUMPS's analysis, the KSP) is kept while the pattern is unchanged (detail::PatternKey).
+/// - DOF layout (optional hook DofLayoutAware): with a layout whose equations match the matrix, the
+///   Krylov methods solve on all `dim * n_nodes` DOFs with identity rows for the prescribed ones
+///   (block size `dim`), which keeps the node blocks for AMG; GAMG gets the rigid-body modes of
+///   the coordinates as its near-null space. Without one, the reduced system (plain AMG).
+/// - Statuses: a failed factorisation or PC setup (MUMPS zero pivot, KSP_DIVERGED_PC_FAILED) is
+///   `factorization_failed`, MUMPS out of memory (INFOG(1) = -5, -7, -8, -9, -11 to -15, -17, -19,
+///   -20) or PETSC_ERR_MEM `out_of_memory`, a diverged Krylov solve `not_converged`, a PETSc error
+///   of another kind (an unknown option value, PETSc not initialised) `invalid`. Nothing throws and
+///   nothing aborts: PETSc's error handler is replaced during each call, and last_reason() keeps
+///   PETSc's words (a KSPConvergedReason, a PCFailedReason, MUMPS's INFOG(1), an error message).
+/// - Copies: a copy has the same Params and nothing else (no matrix, factorisation or layout).
+class Petsc {
+ public:
+  using Params = PetscParams;
+  using Method = PetscParams::Method;
+  static constexpr std::string_view name = "petsc";
+  static constexpr bool symmetric_only = false;
+
+  Petsc() : Petsc(Params{}) {}
+  explicit Petsc(const Params& p) : p_(p) {}
+  Petsc(const Petsc& o) : p_(o.p_) {}
+  Petsc(Petsc&& o) noexcept { swap(o); }
+  Petsc& operator=(const Petsc& o) {
+    if (this != &o) {
+      Petsc fresh(o);
+      swap(fresh);
+    }
+    return *this;
+  }
+  Petsc& operator=(Petsc&& o) noexcept {
+    Petsc moved(std::move(o));
+    swap(moved);
+    return *this;
+  }
+  ~Petsc() { destroy(); }
+
+  const Params& params() const { return p_; }
+
+  /// The DofLayoutAware hook: the layout of the matrices to come (copied).
+  void set_dof_layout(const DofLayout& layout) {
+    layout_ = layout;
+    key_ = {};  // the next factorisation builds its system again
+  }
+
+  SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
+    factored_ = false;
+    if (!petsc_running()) return not_initialised();
+    const Guard g(*this);
+    return build(K);
+  }
+
+  SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
+    factored_ = false;
+    if (!petsc_running()) return not_initialised();
+    const Guard g(*this);
+    reason_.clear();
+    if (!ksp_ || !key_.same(K)) {
+      if (const auto st = build(K); st != SolverStatus::ok) return st;
+    }
+    fill_values(K);
+    if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO")) return error_status();
+    const bool krylov = p_.method != Method::mumps;
+    const bool reuse = krylov && p_.reuse && !rebuild_ && setups_ > 0;
+    if (!call(PCSetReusePreconditioner(pc_, reuse ? PETSC_TRUE : PETSC_FALSE), "PCSetReusePreconditioner"))
+      return error_status();
+    const auto st = set_up();
+    if (st != SolverStatus::ok) return st;
+    if (!reuse) {
+      ++setups_;
+      rebuild_ = false;
+      rate0_ = 0.0;
+    }
+    reused_ = reuse;
+    factored_ = true;
+    return SolverStatus::ok;
+  }
+
+  SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    if (!factored_ || b.size() != n_eq_) return SolverStatus::invalid;
+    if (!petsc_running()) return not_initialised();
+    const Guard g(*this);
+    reason_.clear();
+    const double bnorm = b.norm();
+    last_rtol_ = tolerance(bnorm);
+    auto st = krylov_solve(b, x);
+    if (st == SolverStatus::not_converged && reused_) {
+      // A reused hierarchy that no longer serves: build it for the current matrix and try again.
+      const std::string first = reason_;
+      if (!call(PCSetReusePreconditioner(pc_, PETSC_FALSE), "PCSetReusePreconditioner"))
+        return error_status();
+      if (const auto su = set_up(); su != SolverStatus::ok) return su;
+      ++setups_;
+      reused_ = false;
+      rate0_ = 0.0;
+      st = krylov_solve(b, x);
+      if (st != SolverStatus::ok) reason_ = first + "; with a new preconditioner: " + reason_;
+    }
+    if (st == SolverStatus::ok) prev_bnorm_ = bnorm;
+    return st;
+  }
+
+  /// Why the last call failed, in PETSc's words ("KSP_DIVERGED_ITS after 1 iterations", "MUMPS
+  /// INFOG(1) = -10", ...); empty after a call that succeeded.
+  const std::string& last_reason() const { return reason_; }
+  /// Krylov iterations of the last solve (1 for the direct method).
+  int last_iterations() const { return iterations_; }
+  /// Relative tolerance of the last solve (the forcing term).
+  double last_rtol() const { return last_rtol_; }
+  /// Preconditioners built so far (factorisations, AMG hierarchies); fewer than factorize() calls
+  /// when a hierarchy is reused.
+  int setups() const { return setups_; }
+  /// Whether the last solve ran on all DOFs with identity rows for the prescribed ones (the layout).
+  bool all_dofs() const { return full_; }
+  /// The KSP and PC types after the options were applied ("" before the first analysis).
+  std::string ksp_type() const { return type_of(ksp_); }
+  std::string pc_type() const { return type_of(pc_); }
+  /// The KSP (owned by the solver, null before the first analysis), to inspect (KSPView) or to set
+  /// what neither Params nor the options reach.
+  ::KSP ksp() const { return ksp_; }
+
+ private:
+  /// PETSc's error handler for the scope of a call: the first (innermost) message is kept for
+  /// last_reason() instead of being printed, and the error returns to us as a code.
+  struct Guard {
+    explicit Guard(Petsc& s) : self(s) {
+      self.message_.clear();
+      PetscPushErrorHandler(&Guard::handler, &self.message_);
+    }
+    ~Guard() { PetscPopErrorHandler(); }
+    Guard(const Guard&) = delete;
+    Guard& operator=(const Guard&) = delete;
+    static PetscErrorCode handler(MPI_Comm, int, const char* fun, const char*, PetscErrorCode n,
+                                  PetscErrorType, const char* mess, void* ctx) {
+      auto& m = *static_cast<std::string*>(ctx);
+      if (m.empty()) m = detail::cat(mess ? mess : "", " (in ", fun ? fun : "?", ")");
+      return n;
+    }
+    Petsc& self;
+  };
+
+  /// The options of one list, under a prefix, in the global database for a scope; the values they
+  /// replace are restored (or cleared) at its end. With `keep_set`, an option already given (under
+  /// the prefix or, for `also`, without it) is left alone: a default, not an override.
+  class ScopedOptions {
+   public:
+    ScopedOptions(const std::string& text, const std::string& prefix, bool keep_set, bool also_unprefixed) {
+      std::string kept;
+      const auto words = split(text);
+      for (std::size_t i = 0; i < words.size(); ++i) {
+        if (!is_option(words[i])) continue;
+        const bool has_value = i + 1 < words.size() && !is_option(words[i + 1]);
+        const std::string full = "-" + prefix + words[i].substr(1);
+        if (keep_set && (is_set(full) || (also_unprefixed && is_set(words[i])))) continue;
+        saved_.push_back(save(full));
+        kept += " " + words[i] + (has_value ? " " + words[i + 1] : "");
+      }
+      if (kept.empty()) return;
+      PetscOptionsPrefixPush(nullptr, prefix.c_str());
+      code_ = PetscOptionsInsertString(nullptr, kept.c_str());
+      PetscOptionsPrefixPop(nullptr);
+    }
+    ~ScopedOptions() {
+      for (const auto& s : saved_) {
+        if (s.set)
+          PetscOptionsSetValue(nullptr, s.name.c_str(), s.value.empty() ? nullptr : s.value.c_str());
+        else
+          PetscOptionsClearValue(nullptr, s.name.c_str());
+      }
+    }
+    ScopedOptions(const ScopedOptions&) = delete;
+    ScopedOptions& operator=(const ScopedOptions&) = delete;
+    PetscErrorCode code() const { return code_; }
+
+   private:
+    struct Saved {
+      std::string name, value;
+      bool set = false;
+    };
+    static std::vector<std::string> split(const std::string& text) {
+      std::vector<std::string> w;
+      std::string cur;
+      for (const char c : text) {
+        if (std::isspace(static_cast<unsigned char>(c))) {
+          if (!cur.empty()) w.push_back(std::move(cur));
+          cur.clear();
+        } else {
+          cur += c;
+        }
+      }
+      if (!cur.empty()) w.push_back(std::move(cur));
+      return w;
+    }
+    // "-name" (a letter after the dash): an option; "-1e-3": a value.
+    static bool is_option(const std::string& w) {
+      return w.size() > 1 && w[0] == '-' && std::isalpha(static_cast<unsigned char>(w[1]));
+    }
+    static bool is_set(const std::string& name) {
+      PetscBool set = PETSC_FALSE;
+      PetscOptionsHasName(nullptr, nullptr, name.c_str(), &set);
+      return set;
+    }
+    static Saved save(const std::string& name) {
+      Saved s{name, {}, false};
+      char buf[PETSC_MAX_PATH_LEN] = {};
+      PetscBool set = PETSC_FALSE;
+      PetscOptionsGetString(nullptr, nullptr, name.c_str(), buf, sizeof buf, &set);
+      s.set = set;
+      s.value = buf;
+      return s;
+    }
+    std::vector<Saved> saved_;
+    PetscErrorCode code_ = 0;
+  };
+
+  static bool petsc_running() {
+    PetscBool up = PETSC_FALSE, down = PETSC_FALSE;
+    PetscInitialized(&up);
+    PetscFinalized(&down);
+    return up && !down;
+  }
+  SolverStatus not_initialised() {
+    reason_ = "PETSc is not initialised (create a meld::PetscSession in main(), or call PetscInitialize)";
+    return SolverStatus::invalid;
+  }
+  static std::string type_of(void* obj) {
+    const char* t = nullptr;
+    if (obj && petsc_running()) PetscObjectGetType(static_cast<PetscObject>(obj), &t);
+    return t ? t : "";
+  }
+
+  void swap(Petsc& o) noexcept {
+    std::swap(p_, o.p_);
+    std::swap(layout_, o.layout_);
+    std::swap(key_, o.key_);
+    std::swap(A_, o.A_);
+    std::swap(b_, o.b_);
+    std::swap(x_, o.x_);
+    std::swap(ksp_, o.ksp_);
+    std::swap(pc_, o.pc_);
+    std::swap(values_, o.values_);
+    std::swap(dof_of_eq_, o.dof_of_eq_);
+    std::swap(prescribed_, o.prescribed_);
+    std::swap(n_eq_, o.n_eq_);
+    std::swap(n_, o.n_);
+    std::swap(full_, o.full_);
+    std::swap(factored_, o.factored_);
+    std::swap(reused_, o.reused_);
+    std::swap(rebuild_, o.rebuild_);
+    std::swap(setups_, o.setups_);
+    std::swap(iterations_, o.iterations_);
+    std::swap(prev_bnorm_, o.prev_bnorm_);
+    std::swap(rate0_, o.rate0_);
+    std::swap(last_rtol_, o.last_rtol_);
+    std::swap(fixed_rtol_, o.fixed_rtol_);
+    std::swap(last_code_, o.last_code_);
+    std::swap(reason_, o.reason_);
+    std::swap(message_, o.message_);
+  }
+
+  void destroy() {
+    // After PetscFinalize the objects are gone with PETSc's memory; nothing to call.
+    if (petsc_running()) {
+      KSPDestroy(&ksp_);
+      MatDestroy(&A_);
+      VecDestroy(&b_);
+      VecDestroy(&x_);
+    }
+    ksp_ = nullptr;
+    pc_ = nullptr;
+    A_ = nullptr;
+    b_ = x_ = nullptr;
+    key_ = {};
+    factored_ = false;
+    setups_ = 0;
+    prev_bnorm_ = 0.0;
+  }
+
+  /// Record the PETSc error `code` of `what` (nonzero): false. True for 0.
+  bool call(PetscErrorCode code, const char* what) {
+    if (code == 0) return true;
+    last_code_ = code;
+    const char* text = nullptr;
+    PetscErrorMessage(code, &text, nullptr);
+    reason_ = detail::cat(what, ": PETSc error ", static_cast<int>(code), " (", text ? text : "?", ")",
+                          message_.empty() ? "" : ": ", message_);
+    return false;
+  }
+  SolverStatus error_status() const {
+    if (last_code_ == PETSC_ERR_MEM) return SolverStatus::out_of_memory;
+    if (last_code_ == PETSC_ERR_NOT_CONVERGED) return SolverStatus::not_converged;
+    if (last_code_ == PETSC_ERR_MAT_LU_ZRPVT || last_code_ == PETSC_ERR_MAT_CH_ZRPVT ||
+        last_code_ == PETSC_ERR_LIB)
+      return SolverStatus::factorization_failed;
+    return SolverStatus::invalid;
+  }
+
+  /// The system for the pattern of K: the COO map, the matrix, the vectors and the configured KSP.
+  SolverStatus build(const Eigen::SparseMatrix<double>& K) {
+    destroy();
+    reason_.clear();
+    n_eq_ = K.rows();
+    const bool krylov = p_.method != Method::mumps;
+    full_ = krylov && layout_.dim > 0 && layout_.num_dofs() == layout_.dim * layout_.num_nodes() &&
+            layout_.num_equations() == n_eq_ && K.rows() == K.cols();
+    // The COO entries: K's in its storage order (row and column mapped to DOFs when full), then one
+    // identity entry per prescribed DOF. The values are written in the same order each time.
+    dof_of_eq_.clear();
+    prescribed_.clear();
+    if (full_) {
+      dof_of_eq_.assign(static_cast<std::size_t>(n_eq_), -1);
+      for (Index d = 0; d < layout_.num_dofs(); ++d) {
+        const Index q = layout_.equation[static_cast<std::size_t>(d)];
+        if (q >= 0)
+          dof_of_eq_[static_cast<std::size_t>(q)] = static_cast<PetscInt>(d);
+        else
+          prescribed_.push_back(static_cast<PetscInt>(d));
+      }
+      n_ = layout_.num_dofs();
+    } else {
+      n_ = n_eq_;
+    }
+    const auto map = [&](Index q) {
+      return full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : static_cast<PetscInt>(q);
+    };
+    std::vector<PetscInt> ci, cj;
+    ci.reserve(static_cast<std::size_t>(K.nonZeros()) + prescribed_.size());
+    cj.reserve(ci.capacity());
+    for (Index c = 0; c < K.outerSize(); ++c)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(K, c); it; ++it) {
+        ci.push_back(map(it.row()));
+        cj.push_back(map(it.col()));
+      }
+    for (const PetscInt d : prescribed_) {
+      ci.push_back(d);
+      cj.push_back(d);
+    }
+    values_.assign(ci.size(), 0.0);
+    const auto n = static_cast<PetscInt>(n_);
+    const MPI_Comm comm = PETSC_COMM_SELF;  // issue 15: the communicator of the distributed model
+    if (!call(MatCreate(comm, &A_), "MatCreate") || !call(MatSetSizes(A_, n, n, n, n), "MatSetSizes") ||
+        !call(MatSetType(A_, MATAIJ), "MatSetType") ||
+        !call(MatSetOptionsPrefix(A_, p_.prefix.c_str()), "MatSetOptionsPrefix") ||
+        (full_ && !call(MatSetBlockSize(A_, layout_.dim), "MatSetBlockSize")) ||
+        !call(MatSetPreallocationCOO(A_, static_cast<PetscCount>(ci.size()), ci.data(), cj.data()),
+              "MatSetPreallocationCOO"))
+      return error_status();
+    if (p_.symmetric && p_.method == Method::mumps &&
+        (!call(MatSetOption(A_, MAT_SYMMETRIC, PETSC_TRUE), "MatSetOption") ||
+         !call(MatSetOption(A_, MAT_SYMMETRY_ETERNAL, PETSC_TRUE), "MatSetOption")))
+      return error_status();
+    if (!call(MatCreateVecs(A_, &x_, &b_), "MatCreateVecs")) return error_status();
+    if (full_ && p_.method == Method::gamg)
+      if (const auto st = near_null_space(); st != SolverStatus::ok) return st;
+    if (!call(KSPCreate(comm, &ksp_), "KSPCreate") ||
+        !call(KSPSetOperators(ksp_, A_, A_), "KSPSetOperators") || !call(KSPGetPC(ksp_, &pc_), "KSPGetPC"))
+      return error_status();
+    if (const auto st = configure(); st != SolverStatus::ok) return st;
+    key_.set(K);
+    rebuild_ = true;
+    return SolverStatus::ok;
+  }
+
+  /// The six (three in 2D) rigid-body modes of the node coordinates, GAMG's near-null space.
+  SolverStatus near_null_space() {
+    ::Vec coords = nullptr;
+    MatNullSpace nsp = nullptr;
+    bool ok = call(VecCreateSeq(PETSC_COMM_SELF, static_cast<PetscInt>(n_), &coords), "VecCreateSeq") &&
+              call(VecSetBlockSize(coords, layout_.dim), "VecSetBlockSize");
+    if (ok) {
+      PetscScalar* c = nullptr;
+      ok = call(VecGetArray(coords, &c), "VecGetArray");
+      if (ok) {
+        std::copy(layout_.coordinates.data(), layout_.coordinates.data() + n_, c);
+        ok = call(VecRestoreArray(coords, &c), "VecRestoreArray");
+      }
+    }
+    ok = ok && call(MatNullSpaceCreateRigidBody(coords, &nsp), "MatNullSpaceCreateRigidBody") &&
+         call(MatSetNearNullSpace(A_, nsp), "MatSetNearNullSpace");
+    MatNullSpaceDestroy(&nsp);
+    VecDestroy(&coords);
+    return ok ? SolverStatus::ok : error_status();
+  }
+
+  /// The method of the typed Params, then the options database (global, prefixed, Params::options).
+  SolverStatus configure() {
+    const bool krylov = p_.method != Method::mumps;
+    bool ok = true;
+    if (krylov) {
+      ok = call(KSPSetType(ksp_, KSPGMRES), "KSPSetType") &&
+           call(KSPGMRESSetRestart(ksp_, p_.gmres_restart), "KSPGMRESSetRestart") &&
+           call(KSPSetTolerances(ksp_, p_.rtol, PETSC_DEFAULT, PETSC_DEFAULT, p_.max_iterations),
+                "KSPSetTolerances") &&
+           call(PCSetType(pc_, p_.method == Method::gamg ? PCGAMG : PCHYPRE), "PCSetType");
+      if (ok && p_.method == Method::hypre) ok = call(PCHYPRESetType(pc_, "boomeramg"), "PCHYPRESetType");
+    } else {
+      ok = call(KSPSetType(ksp_, KSPPREONLY), "KSPSetType") &&
+           call(PCSetType(pc_, p_.symmetric ? PCCHOLESKY : PCLU), "PCSetType") &&
+           call(PCFactorSetMatSolverType(pc_, MATSOLVERMUMPS), "PCFactorSetMatSolverType");
+    }
+    if (!ok) return error_status();
+    const Options scope(*this);
+    if (!call(scope.code(), "PetscOptionsInsertString (Params::options)")) return error_status();
+    if (p_.global_options) {
+      if (!call(KSPSetOptionsPrefix(ksp_, nullptr), "KSPSetOptionsPrefix") ||
+          !call(KSPSetFromOptions(ksp_), "KSPSetFromOptions (unprefixed options)"))
+        return error_status();
+    }
+    if (!call(KSPSetOptionsPrefix(ksp_, p_.prefix.c_str()), "KSPSetOptionsPrefix") ||
+        !call(KSPSetFromOptions(ksp_), "KSPSetFromOptions"))
+      return error_status();
+    // GMRES tests the true residual with right preconditioning, the norm Newton's rule speaks of.
+    PetscBool gmres = PETSC_FALSE, side_given = PETSC_FALSE;
+    PetscObjectTypeCompare(reinterpret_cast<PetscObject>(ksp_), KSPGMRES, &gmres);
+    PetscOptionsHasName(nullptr, p_.prefix.c_str(), "-ksp_pc_side", &side_given);
+    if (gmres && !side_given && !call(KSPSetPCSide(ksp_, PC_RIGHT), "KSPSetPCSide")) return error_status();
+    // A tolerance given as an option (-ksp_rtol) is used as it is, without the forcing rule.
+    PetscReal rtol = 0.0;
+    if (!call(KSPGetTolerances(ksp_, &rtol, nullptr, nullptr, nullptr), "KSPGetTolerances"))
+      return error_status();
+    fixed_rtol_ = krylov && rtol != p_.rtol ? rtol : 0.0;
+    return SolverStatus::ok;
+  }
+
+  /// The option scopes of a configuration: the method's defaults (left to what is given), then
+  /// Params::options (over what is given).
+  struct Options {
+    explicit Options(const Petsc& s)
+        : defaults(method_defaults(s.p_.method), s.p_.prefix, true, s.p_.global_options),
+          own(s.p_.options, s.p_.prefix, false, false) {}
+    PetscErrorCode code() const { return defaults.code() ? defaults.code() : own.code(); }
+    ScopedOptions defaults, own;
+  };
+  static std::string method_defaults(Method m) {
+    // BoomerAMG as measured for the plate (issue 14): HMIS coarsening with ext+i interpolation.
+    if (m == Method::hypre)
+      return "-pc_hypre_boomeramg_coarsen_type HMIS -pc_hypre_boomeramg_interp_type ext+i";
+    return "";
+  }
+
+  /// KSPSetUp (the factorisation, or the AMG hierarchy unless it is reused) with the option scopes
+  /// active (the factor matrix and the hierarchy read theirs here), and its failure classified.
+  SolverStatus set_up() {
+    PetscErrorCode code = 0;
+    {
+      const Options scope(*this);
+      code = KSPSetUp(ksp_);
+    }
+    if (const auto st = pc_failure(); st != SolverStatus::ok) return st;
+    if (!call(code, "KSPSetUp")) return error_status();
+    return SolverStatus::ok;
+  }
+
+  /// The status of a failed PC setup (ok when it did not fail): MUMPS's INFOG(1) tells memory from
+  /// a singular matrix.
+  SolverStatus pc_failure() {
+    PCFailedReason why = PC_NOERROR;
+    if (PCGetFailedReason(pc_, &why) != 0 || why == PC_NOERROR) return SolverStatus::ok;
+    reason_ = detail::cat("PC setup failed: ", why >= 0 ? PCFailedReasons[why] : "PC_SETUP_ERROR");
+    SolverStatus st =
+        why == PC_FACTOR_OUTMEMORY ? SolverStatus::out_of_memory : SolverStatus::factorization_failed;
+    if (const PetscInt info = mumps_infog1(); info != 0) {
+      reason_ += detail::cat(", MUMPS INFOG(1) = ", static_cast<long>(info));
+      for (const PetscInt m : {-5, -7, -8, -9, -11, -12, -13, -14, -15, -17, -19, -20})
+        if (info == m) st = SolverStatus::out_of_memory;
+    }
+    return st;
+  }
+  PetscInt mumps_infog1() {
+    MatSolverType type = nullptr;
+    ::Mat F = nullptr;
+    PetscBool factor = PETSC_FALSE;
+    PetscObjectTypeCompareAny(reinterpret_cast<PetscObject>(pc_), &factor, PCLU, PCCHOLESKY, "");
+    if (!factor || PCFactorGetMatSolverType(pc_, &type) != 0 || !type ||
+        std::strcmp(type, MATSOLVERMUMPS) != 0 || PCFactorGetMatrix(pc_, &F) != 0 || !F)
+      return 0;
+    PetscInt info = 0;
+    if (MatMumpsGetInfog(F, 1, &info) != 0) return 0;
+    return info;
+  }
+
+  /// The COO values of K (the identity rows scaled like K's diagonal, so AMG sees one scale).
+  void fill_values(const Eigen::SparseMatrix<double>& K) {
+    std::size_t k = 0;
+    for (Index c = 0; c < K.outerSize(); ++c)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(K, c); it; ++it) values_[k++] = it.value();
+    if (prescribed_.empty()) return;
+    const double d = K.rows() > 0 ? K.diagonal().cwiseAbs().mean() : 1.0;
+    std::fill(values_.begin() + static_cast<std::ptrdiff_t>(k), values_.end(), d > 0.0 ? d : 1.0);
+  }
+
+  /// The Eisenstat-Walker tolerance of a solve with right-hand side norm `bnorm`.
+  double tolerance(double bnorm) const {
+    if (fixed_rtol_ > 0.0) return fixed_rtol_;
+    if (p_.method == Method::mumps || !p_.forcing) return p_.rtol;
+    if (!(prev_bnorm_ > 0.0)) return p_.rtol_max;
+    const double ratio = bnorm / prev_bnorm_;
+    return std::clamp(0.9 * ratio * ratio, p_.rtol, std::max(p_.rtol, p_.rtol_max));
+  }
+
+  /// One KSPSolve with the current preconditioner; x on the equations.
+  SolverStatus krylov_solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
+    iterations_ = 0;
+    if (!call(KSPSetTolerances(ksp_, last_rtol_, PETSC_DEFAULT, PETSC_DEFAULT, PETSC_DEFAULT),
+              "KSPSetTolerances"))
+      return error_status();
+    PetscScalar* v = nullptr;
+    if (!call(VecSet(b_, 0.0), "VecSet") || !call(VecGetArray(b_, &v), "VecGetArray")) return error_status();
+    for (Index q = 0; q < n_eq_; ++q) v[full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : q] = b[q];
+    if (!call(VecRestoreArray(b_, &v), "VecRestoreArray")) return error_status();
+    PetscErrorCode code = 0;
+    {
+      const Options scope(*this);  // -ksp_view and the like are read at the end of the solve
+      code = KSPSolve(ksp_, b_, x_);
+    }
+    if (const auto st = pc_failure(); st != SolverStatus::ok) return st;
+    if (!call(code, "KSPSolve")) return error_status();
+    KSPConvergedReason why = KSP_CONVERGED_ITERATING;
+    PetscInt its = 0;
+    PetscReal rnorm = 0.0;
+    KSPGetConvergedReason(ksp_, &why);
+    KSPGetIterationNumber(ksp_, &its);
+    KSPGetResidualNorm(ksp_, &rnorm);
+    iterations_ = static_cast<int>(its);
+    if (why < 0) {
+      const char* text = nullptr;
+      KSPGetConvergedReasonString(ksp_, &text);
+      reason_ = detail::cat(text ? text : "KSP diverged", " after ", its, " iterations (relative residual ",
+                            b.norm() > 0.0 ? rnorm / b.norm() : 0.0, ", tolerance ", last_rtol_, ")");
+      return why == KSP_DIVERGED_PC_FAILED ? SolverStatus::factorization_failed : SolverStatus::not_converged;
+    }
+    const PetscScalar* r = nullptr;
+    if (!call(VecGetArrayRead(x_, &r), "VecGetArrayRead")) return error_status();
+    x.resize(n_eq_);
+    for (Index q = 0; q < n_eq_; ++q) x[q] = r[full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : q];
+    if (!call(VecRestoreArrayRead(x_, &r), "VecRestoreArrayRead")) return error_status();
+    if (!x.allFinite()) {
+      reason_ = "the solution is not finite";
+      return p_.method == Method::mumps ? SolverStatus::factorization_failed : SolverStatus::not_converged;
+    }
+    // Reuse rule: decades of residual reduction per iteration against the first solve after a build.
+    if (p_.method != Method::mumps && its > 0 && rnorm > 0.0 && b.norm() > 0.0) {
+      const double rate = std::log10(b.norm() / rnorm) / static_cast<double>(its);
+      if (rate0_ <= 0.0)
+        rate0_ = rate;
+      else if (rate < p_.reuse_rate * rate0_)
+        rebuild_ = true;
+    }
+    return SolverStatus::ok;
+  }
+
+  Params p_;
+  DofLayout layout_;
+  detail::PatternKey key_;
+  ::Mat A_ = nullptr;
+  ::Vec b_ = nullptr, x_ = nullptr;
+  ::KSP ksp_ = nullptr;
+  ::PC pc_ = nullptr;                 // owned by ksp_
+  std::vector<PetscScalar> values_;   // COO values, K's entries in storage order then the identity rows
+  std::vector<PetscInt> dof_of_eq_;   // full system: the DOF of each equation
+  std::vector<PetscInt> prescribed_;  // full system: the prescribed DOFs (identity rows)
+  Index n_eq_ = 0, n_ = 0;            // equations; rows of the PETSc system
+  bool full_ = false;                 // the PETSc system has all DOFs (layout)
+  bool factored_ = false;
+  bool reused_ = false;  // the last factorize kept the previous hierarchy
+  bool rebuild_ = true;  // the next factorize builds the preconditioner
+  int setups_ = 0;
+  int iterations_ = 0;
+  double prev_bnorm_ = 0.0;  // |b| of the last successful solve (forcing)
+  double rate0_ = 0.0;       // convergence rate of the first solve after the last build
+  double last_rtol_ = 0.0;
+  double fixed_rtol_ = 0.0;  // > 0: a -ksp_rtol of the options database, used instead of the forcing
+  PetscErrorCode last_code_ = 0;
+  std::string reason_, message_;
+};
+
+static_assert(LinearSolver<Petsc>);
+static_assert(DofLayoutAware<Petsc>);
+
+}  // namespace meld
+
+#endif  // MELD_HAVE_PETSC
