@@ -387,6 +387,18 @@ TEST_CASE("the options reach PETSc: Params::options, the prefix, and the plain g
   REQUIRE(PetscOptionsClearValue(nullptr, "-meld_ksp_type") == 0);
   REQUIRE(PetscOptionsClearValue(nullptr, "-ksp_type") == 0);
 
+  // The method by option: -meld_method (or -method in Params::options) overrides Params::method.
+  REQUIRE(PetscOptionsSetValue(nullptr, "-meld_method", "hypre") == 0);
+  {
+    meld::Petsc s;
+    REQUIRE(s.analyze(t.K) == meld::SolverStatus::ok);
+    CHECK(s.method() == M::hypre);
+    CHECK(s.pc_type() == "hypre");
+  }
+  REQUIRE(PetscOptionsClearValue(nullptr, "-meld_method") == 0);
+  CHECK(kind({.options = "-method gamg"}) == "gmres gamg");
+  CHECK(meld::Petsc({.options = "-method superlu"}).analyze(t.K) == meld::SolverStatus::invalid);
+
   // An unknown type: a status and PETSc's message, no abort.
   meld::Petsc bad({.options = "-pc_type no_such_pc"});
   CHECK(bad.analyze(t.K) == meld::SolverStatus::invalid);

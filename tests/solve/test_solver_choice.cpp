@@ -3,6 +3,9 @@
 // unknown name, and the dispatch from a name to the policy type.
 
 #include <meld/solve/solver_choice.hpp>
+#if defined(MELD_HAVE_PETSC)
+#include <meld/solve/petsc.hpp>
+#endif
 
 #include <doctest/doctest.h>
 
@@ -169,6 +172,10 @@ TEST_CASE("with_linear_solver calls the generic code with the policy type of the
 
   // The instantiated code runs: every solver of this build solves the symmetric system, and the
   // "auto" choice for the unsymmetric one solves that.
+#if defined(MELD_HAVE_PETSC)
+  // meld::Petsc is one of them: the application initialises PETSc (until the program ends).
+  static const meld::PetscSession petsc;
+#endif
   const Eigen::SparseMatrix<double> K = laplacian(40), U = laplacian(40, 1.5);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(40, -1.0, 1.0);
   const auto residual = [&b](const Eigen::SparseMatrix<double>& A) {

@@ -91,6 +91,7 @@ struct PetscParams {
     gamg,   ///< GMRES (right preconditioned) + PETSc GAMG, rigid-body near-null space from the layout
     hypre,  ///< GMRES (right preconditioned) + hypre BoomerAMG, HMIS coarsening, ext+i interpolation
   };
+  /// The method; the option `-<prefix>method mumps|gamg|hypre` (`-meld_method gamg`) overrides it.
   Method method = Method::mumps;
   /// The matrix is symmetric: MUMPS LDL^T (Cholesky with SYM = 2, negative pivots allowed: the
   /// tangent past a limit point is indefinite) instead of LU. Ignored by the Krylov methods.
@@ -144,8 +145,8 @@ class Petsc {
   static constexpr bool symmetric_only = false;
 
   Petsc() : Petsc(Params{}) {}
-  explicit Petsc(const Params& p) : p_(p) {}
-  Petsc(const Petsc& o) : p_(o.p_) {}
+  explicit Petsc(const Params& p) : p_(p), method_(p.method) {}
+  Petsc(const Petsc& o) : Petsc(o.p_) {}
   Petsc(Petsc&& o) noexcept { swap(o); }
   Petsc& operator=(const Petsc& o) {
     if (this != &o) {
@@ -186,7 +187,7 @@ class Petsc {
     }
     fill_values(K);
     if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO")) return error_status();
-    const bool krylov = p_.method != Method::mumps;
+    const bool krylov = method_ != Method::mumps;
     const bool reuse = krylov && p_.reuse && !rebuild_ && setups_ > 0;
     if (!call(PCSetReusePreconditioner(pc_, reuse ? PETSC_TRUE : PETSC_FALSE), "PCSetReusePreconditioner"))
       return error_status();
@@ -236,6 +237,9 @@ class Petsc {
   /// Preconditioners built so far (factorisations, AMG hierarchies); fewer than factorize() calls
   /// when a hierarchy is reused.
   int setups() const { return setups_; }
+  /// The method in use: Params::method, or the one the option `-<prefix>method` chose at the last
+  /// analysis.
+  Method method() const { return method_; }
   /// Whether the last solve ran on all DOFs with identity rows for the prescribed ones (the layout).
   bool all_dofs() const { return full_; }
   /// The KSP and PC types after the options were applied ("" before the first analysis).
@@ -357,6 +361,7 @@ class Petsc {
 
   void swap(Petsc& o) noexcept {
     std::swap(p_, o.p_);
+    std::swap(method_, o.method_);
     std::swap(layout_, o.layout_);
     std::swap(key_, o.key_);
     std::swap(A_, o.A_);
@@ -425,8 +430,9 @@ class Petsc {
   SolverStatus build(const Eigen::SparseMatrix<double>& K) {
     destroy();
     reason_.clear();
+    if (const auto st = choose_method(); st != SolverStatus::ok) return st;
     n_eq_ = K.rows();
-    const bool krylov = p_.method != Method::mumps;
+    const bool krylov = method_ != Method::mumps;
     full_ = krylov && layout_.dim > 0 && layout_.num_dofs() == layout_.dim * layout_.num_nodes() &&
             layout_.num_equations() == n_eq_ && K.rows() == K.cols();
     // The COO entries: K's in its storage order (row and column mapped to DOFs when full), then one
@@ -471,12 +477,12 @@ class Petsc {
         !call(MatSetPreallocationCOO(A_, static_cast<PetscCount>(ci.size()), ci.data(), cj.data()),
               "MatSetPreallocationCOO"))
       return error_status();
-    if (p_.symmetric && p_.method == Method::mumps &&
+    if (p_.symmetric && method_ == Method::mumps &&
         (!call(MatSetOption(A_, MAT_SYMMETRIC, PETSC_TRUE), "MatSetOption") ||
          !call(MatSetOption(A_, MAT_SYMMETRY_ETERNAL, PETSC_TRUE), "MatSetOption")))
       return error_status();
     if (!call(MatCreateVecs(A_, &x_, &b_), "MatCreateVecs")) return error_status();
-    if (full_ && p_.method == Method::gamg)
+    if (full_ && method_ == Method::gamg)
       if (const auto st = near_null_space(); st != SolverStatus::ok) return st;
     if (!call(KSPCreate(comm, &ksp_), "KSPCreate") ||
         !call(KSPSetOperators(ksp_, A_, A_), "KSPSetOperators") || !call(KSPGetPC(ksp_, &pc_), "KSPGetPC"))
@@ -484,6 +490,32 @@ class Petsc {
     if (const auto st = configure(); st != SolverStatus::ok) return st;
     key_.set(K);
     rebuild_ = true;
+    return SolverStatus::ok;
+  }
+
+  /// The method: Params::method unless the options database gives `-<prefix>method mumps|gamg|hypre`
+  /// (Params::options may give it as `-method`).
+  SolverStatus choose_method() {
+    method_ = p_.method;
+    const ScopedOptions own(p_.options, p_.prefix, false, false);
+    if (!call(own.code(), "PetscOptionsInsertString (Params::options)")) return error_status();
+    char value[64] = {};
+    PetscBool set = PETSC_FALSE;
+    if (!call(PetscOptionsGetString(nullptr, p_.prefix.c_str(), "-method", value, sizeof value, &set),
+              "PetscOptionsGetString"))
+      return error_status();
+    if (!set) return SolverStatus::ok;
+    const std::string_view v = value;
+    if (v == "mumps")
+      method_ = Method::mumps;
+    else if (v == "gamg")
+      method_ = Method::gamg;
+    else if (v == "hypre")
+      method_ = Method::hypre;
+    else {
+      reason_ = detail::cat("-", p_.prefix, "method: expected mumps, gamg or hypre, got '", v, "'");
+      return SolverStatus::invalid;
+    }
     return SolverStatus::ok;
   }
 
@@ -510,15 +542,15 @@ class Petsc {
 
   /// The method of the typed Params, then the options database (global, prefixed, Params::options).
   SolverStatus configure() {
-    const bool krylov = p_.method != Method::mumps;
+    const bool krylov = method_ != Method::mumps;
     bool ok = true;
     if (krylov) {
       ok = call(KSPSetType(ksp_, KSPGMRES), "KSPSetType") &&
            call(KSPGMRESSetRestart(ksp_, p_.gmres_restart), "KSPGMRESSetRestart") &&
            call(KSPSetTolerances(ksp_, p_.rtol, PETSC_DEFAULT, PETSC_DEFAULT, p_.max_iterations),
                 "KSPSetTolerances") &&
-           call(PCSetType(pc_, p_.method == Method::gamg ? PCGAMG : PCHYPRE), "PCSetType");
-      if (ok && p_.method == Method::hypre) ok = call(PCHYPRESetType(pc_, "boomeramg"), "PCHYPRESetType");
+           call(PCSetType(pc_, method_ == Method::gamg ? PCGAMG : PCHYPRE), "PCSetType");
+      if (ok && method_ == Method::hypre) ok = call(PCHYPRESetType(pc_, "boomeramg"), "PCHYPRESetType");
     } else {
       ok = call(KSPSetType(ksp_, KSPPREONLY), "KSPSetType") &&
            call(PCSetType(pc_, p_.symmetric ? PCCHOLESKY : PCLU), "PCSetType") &&
@@ -552,7 +584,7 @@ class Petsc {
   /// Params::options (over what is given).
   struct Options {
     explicit Options(const Petsc& s)
-        : defaults(method_defaults(s.p_.method), s.p_.prefix, true, s.p_.global_options),
+        : defaults(method_defaults(s.method_), s.p_.prefix, true, s.p_.global_options),
           own(s.p_.options, s.p_.prefix, false, false) {}
     PetscErrorCode code() const { return defaults.code() ? defaults.code() : own.code(); }
     ScopedOptions defaults, own;
@@ -618,7 +650,7 @@ class Petsc {
   /// The Eisenstat-Walker tolerance of a solve with right-hand side norm `bnorm`.
   double tolerance(double bnorm) const {
     if (fixed_rtol_ > 0.0) return fixed_rtol_;
-    if (p_.method == Method::mumps || !p_.forcing) return p_.rtol;
+    if (method_ == Method::mumps || !p_.forcing) return p_.rtol;
     if (!(prev_bnorm_ > 0.0)) return p_.rtol_max;
     const double ratio = bnorm / prev_bnorm_;
     return std::clamp(0.9 * ratio * ratio, p_.rtol, std::max(p_.rtol, p_.rtol_max));
@@ -662,10 +694,10 @@ class Petsc {
     if (!call(VecRestoreArrayRead(x_, &r), "VecRestoreArrayRead")) return error_status();
     if (!x.allFinite()) {
       reason_ = "the solution is not finite";
-      return p_.method == Method::mumps ? SolverStatus::factorization_failed : SolverStatus::not_converged;
+      return method_ == Method::mumps ? SolverStatus::factorization_failed : SolverStatus::not_converged;
     }
     // Reuse rule: decades of residual reduction per iteration against the first solve after a build.
-    if (p_.method != Method::mumps && its > 0 && rnorm > 0.0 && b.norm() > 0.0) {
+    if (method_ != Method::mumps && its > 0 && rnorm > 0.0 && b.norm() > 0.0) {
       const double rate = std::log10(b.norm() / rnorm) / static_cast<double>(its);
       if (rate0_ <= 0.0)
         rate0_ = rate;
@@ -676,6 +708,7 @@ class Petsc {
   }
 
   Params p_;
+  Method method_;  // Params::method, or the option -<prefix>method
   DofLayout layout_;
   detail::PatternKey key_;
   ::Mat A_ = nullptr;
