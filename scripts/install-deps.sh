@@ -6,8 +6,11 @@ set -euo pipefail
 # tangents is UMFPACK when present, about 3 times faster than Eigen's SparseLU on refined EFG zones.
 # OpenBLAS's OpenMP variant shares meld's OpenMP threads instead of starting its own.
 # python3-vtk9: tests/io/test_vtu.cpp reads the written .vtu/.pvd back with VTK's own reader.
+# PETSc (petsc-dev: PETSc 3.18 with MUMPS and hypre, on Open MPI) is optional too (found through
+# pkg-config): --solver petsc, and the tests of meld::Petsc (tests/petsc/); openmpi-bin is the MPI
+# runtime (mpirun), pkg-config finds PETSc.
 packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev
-  libsuitesparse-dev libopenblas-openmp-dev python3-vtk9)
+  libsuitesparse-dev libopenblas-openmp-dev python3-vtk9 petsc-dev openmpi-bin pkg-config)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -4,6 +4,9 @@
 
 #include <meld/io/atomic_file.hpp>
 #include <meld/io/svg_plot.hpp>
+#if defined(MELD_HAVE_PETSC)
+#include <meld/solve/petsc.hpp>
+#endif
 
 #include <algorithm>
 #include <cmath>
@@ -126,6 +129,10 @@ int main(int argc, char** argv, const Options& defaults, const meld::io::Recorde
          const std::function<RunResult(const Options&)>& run) {
   try {
     const Options o = parse(argc, argv, defaults);
+#if defined(MELD_HAVE_PETSC)
+    // PETSc for the whole run (--solver petsc), with the PETSc options of the command line.
+    const meld::PetscSession petsc(o.petsc);
+#endif
     if (!o.study) {
       run(o);
       return 0;

@@ -7,6 +7,7 @@
 #include <meld/solve/solver_choice.hpp>
 
 #include <array>
+#include <cctype>
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -42,7 +43,13 @@ struct Options {
   int efg_order = 2;                     // Gauss points per direction in EFG background cells
   std::filesystem::path discretisation;  // start from this saved discretisation
   bool study = false;                    // FE only, adaptive, and each adaptive stage fixed
+  std::vector<std::string> petsc;        // built with PETSc: the single-dash options, for PETSc
 };
+
+/// Whether `a` is a PETSc option ("-ksp_type", "-meld_pc_type"): one dash, then a letter (not -h).
+inline bool is_petsc_option(const std::string& a) {
+  return a.size() > 1 && a[0] == '-' && std::isalpha(static_cast<unsigned char>(a[1])) && a != "-h";
+}
 
 inline void usage(const char* prog, const Options& d, std::ostream& os) {
   os << "usage: " << prog << " [options]\n"
@@ -80,6 +87,11 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "  --quiet          no progress lines\n"
      << "  --verbose        the relative residuals of every Newton iteration after each progress line\n"
      << "  --help           this text\n";
+#if defined(MELD_HAVE_PETSC)
+  os << "  -OPTION [VALUE]  a PETSc option, for --solver petsc (MUMPS LU by default): -meld_method\n"
+     << "                   mumps | gamg | hypre, -ksp_type gmres, -pc_type gamg, -meld_ksp_rtol 1e-8,\n"
+     << "                   -ksp_monitor, -options_left, ... (the -meld_ ones win over the plain ones)\n";
+#endif
 }
 
 inline Options parse(int argc, char** argv, Options o) {
@@ -175,6 +187,13 @@ inline Options parse(int argc, char** argv, Options o) {
       o.quiet = true;
     } else if (a == "--verbose") {
       o.verbose = true;
+#if defined(MELD_HAVE_PETSC)
+    } else if (is_petsc_option(a)) {
+      // PETSc's own syntax: the option, then its value unless the next word is an option too.
+      o.petsc.push_back(a);
+      if (i + 1 < argc && !is_petsc_option(argv[i + 1]) && std::string(argv[i + 1]).rfind("--", 0) != 0)
+        o.petsc.push_back(argv[++i]);
+#endif
     } else {
       meld::raise("unknown option '", a, "' (see --help)");
     }

@@ -19,6 +19,7 @@
 #include <meld/assemble/dof_map.hpp>
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/concepts.hpp>
+#include <meld/core/dof_layout.hpp>
 #include <meld/core/config.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/material_response.hpp>
@@ -76,4 +77,8 @@
 
 #if defined(MELD_HAVE_UMFPACK)
 #include <meld/solve/umfpack.hpp>
+#endif
+
+#if defined(MELD_HAVE_PETSC)
+#include <meld/solve/petsc.hpp>
 #endif

@@ -1,9 +1,9 @@
 # A host project uses meld two ways: find_package against an installed tree, and add_subdirectory;
-# with the optional backend components (meld::cholmod, meld::umfpack) where SuiteSparse is found,
-# and without SuiteSparse (hidden from the consumer's find calls).
+# with the optional backend components (meld::cholmod, meld::umfpack, meld::petsc) where SuiteSparse
+# and PETSc are found, and without them (hidden from the consumer's find calls).
 set(work ${CMAKE_CURRENT_BINARY_DIR})
 set(expect_all)
-foreach(component IN LISTS MELD_SUITESPARSE_COMPONENTS)
+foreach(component IN LISTS MELD_SUITESPARSE_COMPONENTS ITEMS petsc)
   if(TARGET meld::${component})
     list(APPEND expect_all ${component})
   endif()
@@ -40,7 +40,10 @@ if(MELD_WITH_UMFPACK)
   meld_consumer_test("installed package, COMPONENTS umfpack" MODE installed FIND "COMPONENTS umfpack"
                      EXPECT umfpack)
 endif()
-# Without SuiteSparse: only testable where it was found by path (not by SuiteSparse's own CMake
+if(MELD_WITH_PETSC)
+  meld_consumer_test("installed package, COMPONENTS petsc" MODE installed FIND "COMPONENTS petsc" EXPECT petsc)
+endif()
+# Without SuiteSparse (and PETSc): only testable where it was found by path (not by SuiteSparse's own CMake
 # package), so that hiding its include directory hides it.
 if(MELD_UMFPACK_INCLUDE_DIR AND (MELD_CHOLMOD_INCLUDE_DIR OR NOT MELD_WITH_CHOLMOD))
   meld_consumer_test("installed package without SuiteSparse" MODE installed HIDE)

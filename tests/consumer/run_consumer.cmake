@@ -3,7 +3,8 @@
 #   MODE=subdir:    the consumer calls add_subdirectory(MELD_SOURCE_DIR).
 #   FIND:   what follows `find_package(meld 0.1 REQUIRED`, space-separated ("COMPONENTS umfpack")
 #   EXPECT: the optional components whose targets must exist, space-separated (the others must not)
-#   HIDE:   directories, space-separated, that the consumer's find calls ignore (SuiteSparse absent)
+#   HIDE:   directories, space-separated, that the consumer's find calls ignore (SuiteSparse absent;
+#           pkg-config is disabled too, so PETSc is absent)
 #   FAIL:   a regular expression: configuring must fail with a message that matches it
 #   CONFIGURE_ONLY: stop after configuring (the components found are checked there)
 file(REMOVE_RECURSE ${WORK_DIR})
@@ -20,8 +21,9 @@ set(args -G ${GENERATOR} -DCMAKE_CXX_COMPILER=${CXX} -DCMAKE_BUILD_TYPE=Release
     "-DMELD_CONSUMER_FIND=${FIND}" "-DMELD_CONSUMER_EXPECT=${EXPECT}")
 if(HIDE)
   string(REPLACE " " "\\;" hide "${HIDE}")
+  # PETSc is found through pkg-config: without it, no PETSc either.
   list(APPEND args "-DCMAKE_IGNORE_PATH=${hide}" -DCMAKE_DISABLE_FIND_PACKAGE_CHOLMOD=ON
-       -DCMAKE_DISABLE_FIND_PACKAGE_UMFPACK=ON)
+       -DCMAKE_DISABLE_FIND_PACKAGE_UMFPACK=ON -DCMAKE_DISABLE_FIND_PACKAGE_PkgConfig=ON)
 endif()
 if(MODE STREQUAL "installed")
   run(${CMAKE_COMMAND} --install ${MELD_BINARY_DIR} --prefix ${WORK_DIR}/prefix)

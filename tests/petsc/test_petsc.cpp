@@ -119,6 +119,17 @@ std::string view(const meld::Petsc& s) {
   return text.str();
 }
 
+// MUMPS's ICNTL(i) in the factor of a MUMPS solver.
+PetscInt mumps_icntl(const meld::Petsc& s, PetscInt i) {
+  PC pc = nullptr;
+  Mat F = nullptr;
+  PetscInt v = -1;
+  REQUIRE(KSPGetPC(s.ksp(), &pc) == 0);
+  REQUIRE(PCFactorGetMatrix(pc, &F) == 0);
+  REQUIRE(MatMumpsGetIcntl(F, i, &v) == 0);
+  return v;
+}
+
 bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
 
 bool has_option(const char* name) {
@@ -386,6 +397,22 @@ TEST_CASE("the options reach PETSc: Params::options, the prefix, and the plain g
   CHECK(kind({.method = M::gamg, .prefix = "other_", .global_options = false}) == "gmres gamg");
   REQUIRE(PetscOptionsClearValue(nullptr, "-meld_ksp_type") == 0);
   REQUIRE(PetscOptionsClearValue(nullptr, "-ksp_type") == 0);
+  // The plain options of the factor reach it too, and the prefixed ones win.
+  REQUIRE(PetscOptionsSetValue(nullptr, "-mat_mumps_icntl_14", "77") == 0);
+  {
+    meld::Petsc s;
+    Eigen::VectorXd x;
+    REQUIRE(s.analyze(t.K) == meld::SolverStatus::ok);
+    REQUIRE(s.factorize(t.K) == meld::SolverStatus::ok);
+    CHECK(mumps_icntl(s, 14) == 77);
+    REQUIRE(PetscOptionsSetValue(nullptr, "-meld_mat_mumps_icntl_14", "66") == 0);
+    meld::Petsc p;
+    REQUIRE(p.analyze(t.K) == meld::SolverStatus::ok);
+    REQUIRE(p.factorize(t.K) == meld::SolverStatus::ok);
+    CHECK(mumps_icntl(p, 14) == 66);
+  }
+  REQUIRE(PetscOptionsClearValue(nullptr, "-mat_mumps_icntl_14") == 0);
+  REQUIRE(PetscOptionsClearValue(nullptr, "-meld_mat_mumps_icntl_14") == 0);
 
   // The method by option: -meld_method (or -method in Params::options) overrides Params::method.
   REQUIRE(PetscOptionsSetValue(nullptr, "-meld_method", "hypre") == 0);

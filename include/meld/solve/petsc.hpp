@@ -82,9 +82,10 @@ class PetscSession {
 ///
 /// The typed fields choose the method; PETSc's options database refines it. The solver reads the
 /// options under its `prefix` (`-meld_ksp_type`, `-meld_pc_type`, `-meld_mat_mumps_icntl_14`, ...)
-/// and, with `global_options`, first the same options without the prefix (`-ksp_type`,
-/// `-pc_type`, ...), so a command line written for a plain PETSc program applies; the prefixed
-/// ones win. `options` are applied under the prefix for this solver only, above both.
+/// and, with `global_options`, the plain ones of the same families (`-ksp_*`, `-pc_*`, `-mg_*`,
+/// `-mat_mumps_*`) as if they were given under the prefix, so a command line written for a plain
+/// PETSc program applies; the prefixed ones win. `options` are applied under the prefix for this
+/// solver only, above both.
 struct PetscParams {
   enum class Method {
     mumps,  ///< direct: KSPPREONLY + LU (or Cholesky, `symmetric`) by MUMPS
@@ -98,7 +99,7 @@ struct PetscParams {
   bool symmetric = false;
   /// Options-database prefix of this solver (the KSP, its PC and the factor matrix).
   std::string prefix = "meld_";
-  /// Read the unprefixed options too (before the prefixed ones).
+  /// Read the plain options too (-ksp_*, -pc_*, -mg_*, -mat_mumps_*), where no prefixed one is given.
   bool global_options = true;
   /// PETSc options for this solver, written without the prefix: "-ksp_max_it 50 -pc_gamg_threshold 0.01".
   std::string options{};
@@ -170,6 +171,8 @@ class Petsc {
     key_ = {};  // the next factorisation builds its system again
   }
 
+  /// The PETSc system for the pattern of `K` (equations x equations): the COO map, the matrix, the
+  /// configured KSP; on all DOFs for the Krylov methods when the layout matches `K`.
   SolverStatus analyze(const Eigen::SparseMatrix<double>& K) {
     factored_ = false;
     if (!petsc_running()) return not_initialised();
@@ -177,6 +180,9 @@ class Petsc {
     return build(K);
   }
 
+  /// The values of `K` into the kept pattern (a new pattern is analysed first), then the
+  /// preconditioner: MUMPS's numeric factorisation, or the AMG hierarchy unless the last one is
+  /// still reused.
   SolverStatus factorize(const Eigen::SparseMatrix<double>& K) {
     factored_ = false;
     if (!petsc_running()) return not_initialised();
@@ -203,6 +209,8 @@ class Petsc {
     return SolverStatus::ok;
   }
 
+  /// `x = K^{-1} b` (equations), to the forcing term's tolerance for the Krylov methods; a failure
+  /// with a reused hierarchy is retried once with a new one.
   SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
     if (!factored_ || b.size() != n_eq_) return SolverStatus::invalid;
     if (!petsc_running()) return not_initialised();
@@ -234,8 +242,8 @@ class Petsc {
   int last_iterations() const { return iterations_; }
   /// Relative tolerance of the last solve (the forcing term).
   double last_rtol() const { return last_rtol_; }
-  /// Preconditioners built so far (factorisations, AMG hierarchies); fewer than factorize() calls
-  /// when a hierarchy is reused.
+  /// Preconditioners built since the last analysis (factorisations, AMG hierarchies); fewer than
+  /// the factorize() calls when a hierarchy is reused.
   int setups() const { return setups_; }
   /// The method in use: Params::method, or the one the option `-<prefix>method` chose at the last
   /// analysis.
@@ -270,28 +278,35 @@ class Petsc {
   };
 
   /// The options of one list, under a prefix, in the global database for a scope; the values they
-  /// replace are restored (or cleared) at its end. With `keep_set`, an option already given (under
-  /// the prefix or, for `also`, without it) is left alone: a default, not an override.
+  /// replace are restored (or cleared) at its end. With `keep_set`, an option already given under
+  /// the prefix is left alone: a default, not an override. With `copies`, the list is of plain
+  /// options copied under the prefix, and a plain option whose copy was read is marked as used
+  /// (for -options_left).
   class ScopedOptions {
    public:
-    ScopedOptions(const std::string& text, const std::string& prefix, bool keep_set, bool also_unprefixed) {
+    ScopedOptions(const std::string& text, const std::string& prefix, bool keep_set, bool copies = false) {
       std::string kept;
       const auto words = split(text);
       for (std::size_t i = 0; i < words.size(); ++i) {
         if (!is_option(words[i])) continue;
         const bool has_value = i + 1 < words.size() && !is_option(words[i + 1]);
         const std::string full = "-" + prefix + words[i].substr(1);
-        if (keep_set && (is_set(full) || (also_unprefixed && is_set(words[i])))) continue;
+        if (keep_set && is_set(full)) continue;
         saved_.push_back(save(full));
+        if (copies) saved_.back().source = words[i];
         kept += " " + words[i] + (has_value ? " " + words[i + 1] : "");
       }
       if (kept.empty()) return;
-      PetscOptionsPrefixPush(nullptr, prefix.c_str());
+      if (!prefix.empty()) PetscOptionsPrefixPush(nullptr, prefix.c_str());
       code_ = PetscOptionsInsertString(nullptr, kept.c_str());
-      PetscOptionsPrefixPop(nullptr);
+      if (!prefix.empty()) PetscOptionsPrefixPop(nullptr);
     }
     ~ScopedOptions() {
       for (const auto& s : saved_) {
+        // PetscOptionsUsed takes the name without its dash.
+        PetscBool used = PETSC_FALSE;
+        if (!s.source.empty() && PetscOptionsUsed(nullptr, s.name.c_str() + 1, &used) == 0 && used)
+          is_set(s.source);
         if (s.set)
           PetscOptionsSetValue(nullptr, s.name.c_str(), s.value.empty() ? nullptr : s.value.c_str());
         else
@@ -302,10 +317,32 @@ class Petsc {
     ScopedOptions& operator=(const ScopedOptions&) = delete;
     PetscErrorCode code() const { return code_; }
 
+    /// The plain options of the database that a solver reads (-ksp_*, -pc_*, -mg_*, -mat_mumps_*),
+    /// as one string; "" when `prefix` is empty (they are the solver's own then).
+    static std::string plain_solver_options(const std::string& prefix) {
+      if (prefix.empty()) return "";
+      char* all = nullptr;
+      if (PetscOptionsGetAll(nullptr, &all) != 0 || !all) return "";
+      const auto words = split(all);
+      PetscFree(all);
+      std::string out;
+      bool take = false;  // the current option is taken (and so its value)
+      for (const auto& w : words) {
+        if (is_option(w)) {
+          take = false;
+          for (const char* family : {"-ksp_", "-pc_", "-mg_", "-mat_mumps_"})
+            take = take || w.rfind(family, 0) == 0;
+        }
+        if (take) out += " " + w;
+      }
+      return out;
+    }
+
    private:
     struct Saved {
       std::string name, value;
       bool set = false;
+      std::string source;  // the plain option this one copies
     };
     static std::vector<std::string> split(const std::string& text) {
       std::vector<std::string> w;
@@ -331,7 +368,7 @@ class Petsc {
       return set;
     }
     static Saved save(const std::string& name) {
-      Saved s{name, {}, false};
+      Saved s{name, {}, false, {}};
       char buf[PETSC_MAX_PATH_LEN] = {};
       PetscBool set = PETSC_FALSE;
       PetscOptionsGetString(nullptr, nullptr, name.c_str(), buf, sizeof buf, &set);
@@ -497,7 +534,7 @@ class Petsc {
   /// (Params::options may give it as `-method`).
   SolverStatus choose_method() {
     method_ = p_.method;
-    const ScopedOptions own(p_.options, p_.prefix, false, false);
+    const ScopedOptions own(p_.options, p_.prefix, false);
     if (!call(own.code(), "PetscOptionsInsertString (Params::options)")) return error_status();
     char value[64] = {};
     PetscBool set = PETSC_FALSE;
@@ -558,12 +595,7 @@ class Petsc {
     }
     if (!ok) return error_status();
     const Options scope(*this);
-    if (!call(scope.code(), "PetscOptionsInsertString (Params::options)")) return error_status();
-    if (p_.global_options) {
-      if (!call(KSPSetOptionsPrefix(ksp_, nullptr), "KSPSetOptionsPrefix") ||
-          !call(KSPSetFromOptions(ksp_), "KSPSetFromOptions (unprefixed options)"))
-        return error_status();
-    }
+    if (!call(scope.code(), "PetscOptionsInsertString")) return error_status();
     if (!call(KSPSetOptionsPrefix(ksp_, p_.prefix.c_str()), "KSPSetOptionsPrefix") ||
         !call(KSPSetFromOptions(ksp_), "KSPSetFromOptions"))
       return error_status();
@@ -580,14 +612,19 @@ class Petsc {
     return SolverStatus::ok;
   }
 
-  /// The option scopes of a configuration: the method's defaults (left to what is given), then
-  /// Params::options (over what is given).
+  /// The option scopes of a call: with `global_options` the plain solver options copied under the
+  /// prefix where it gives none, then the method's defaults where nothing gives them, then
+  /// Params::options over everything.
   struct Options {
     explicit Options(const Petsc& s)
-        : defaults(method_defaults(s.method_), s.p_.prefix, true, s.p_.global_options),
-          own(s.p_.options, s.p_.prefix, false, false) {}
-    PetscErrorCode code() const { return defaults.code() ? defaults.code() : own.code(); }
-    ScopedOptions defaults, own;
+        : plain(s.p_.global_options ? ScopedOptions::plain_solver_options(s.p_.prefix) : "", s.p_.prefix,
+                true, true),
+          defaults(method_defaults(s.method_), s.p_.prefix, true),
+          own(s.p_.options, s.p_.prefix, false) {}
+    PetscErrorCode code() const {
+      return plain.code() ? plain.code() : defaults.code() ? defaults.code() : own.code();
+    }
+    ScopedOptions plain, defaults, own;
   };
   static std::string method_defaults(Method m) {
     // BoomerAMG as measured for the plate (issue 14): HMIS coarsening with ext+i interpolation.
@@ -708,7 +745,7 @@ class Petsc {
   }
 
   Params p_;
-  Method method_;  // Params::method, or the option -<prefix>method
+  Method method_ = Method::mumps;  // Params::method, or the option -<prefix>method
   DofLayout layout_;
   detail::PatternKey key_;
   ::Mat A_ = nullptr;
