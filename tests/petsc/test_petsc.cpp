@@ -325,6 +325,28 @@ TEST_CASE("a failed PETSc solve returns its status and, through StaticSolver, ta
     CHECK(s.solve(t.b, x) == meld::SolverStatus::invalid);
   }
 
+  SUBCASE("MUMPS short of memory (ICNTL(23): at most 1 MB): out_of_memory, not a singular matrix") {
+    meld::Petsc s({.options = "-mat_mumps_icntl_23 1"});
+    Eigen::VectorXd x;
+    REQUIRE(s.analyze(t.K) == meld::SolverStatus::ok);
+    const auto st = s.factorize(t.K);
+    MESSAGE(s.last_reason());
+    CHECK(st == meld::SolverStatus::out_of_memory);
+    CHECK(contains(s.last_reason(), "MUMPS INFOG(1) = -19"));
+    CHECK_FALSE(meld::cut_back_may_help(st));
+    // Through StaticSolver: no cut-back, an error at once.
+    Plate<meld::Petsc> plate(true, {.options = "-mat_mumps_icntl_23 1"});
+    std::string what;
+    try {
+      plate.solver->advance(1.0 / 15, 1);
+    } catch (const meld::Error& e) {
+      what = e.what();
+    }
+    MESSAGE(what);
+    CHECK(contains(what, "linear solver 'petsc': out_of_memory"));
+    CHECK(contains(what, "a smaller step cannot help"));
+  }
+
   SUBCASE("through StaticSolver: cut back, then the error names the status") {
     Plate<meld::Petsc> plate(true, one_iteration, {.max_cutbacks = 2});
     std::string what;
