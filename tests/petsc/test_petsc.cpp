@@ -12,6 +12,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -197,6 +198,17 @@ TEST_CASE("GMRES + GAMG with the rigid-body near-null space solves the F-bar pla
   CHECK_FALSE(reduced.all_dofs());
   CHECK(err_reduced <= 1e-8);
   CHECK(reduced.last_iterations() > its);
+
+  // A layout that does not number these equations (one equation twice): the reduced system.
+  meld::DofLayout wrong = t.layout;
+  const auto first =
+      std::find_if(wrong.equation.begin(), wrong.equation.end(), [](meld::Index q) { return q >= 0; });
+  const auto second = std::find_if(first + 1, wrong.equation.end(), [](meld::Index q) { return q >= 0; });
+  *second = *first;
+  meld::Petsc mismatched({.method = M::gamg, .forcing = false});
+  mismatched.set_dof_layout(wrong);
+  CHECK(petsc_error(mismatched, t, false) <= 1e-8);
+  CHECK_FALSE(mismatched.all_dofs());
 }
 
 TEST_CASE("GMRES + BoomerAMG (HMIS, ext+i) solves the F-bar plate tangent") {

@@ -478,17 +478,21 @@ class Petsc {
     prescribed_.clear();
     if (full_) {
       dof_of_eq_.assign(static_cast<std::size_t>(n_eq_), -1);
-      for (Index d = 0; d < layout_.num_dofs(); ++d) {
+      for (Index d = 0; d < layout_.num_dofs() && full_; ++d) {
         const Index q = layout_.equation[static_cast<std::size_t>(d)];
-        if (q >= 0)
+        if (q < 0)
+          prescribed_.push_back(static_cast<PetscInt>(d));
+        else if (q < n_eq_ && dof_of_eq_[static_cast<std::size_t>(q)] < 0)
           dof_of_eq_[static_cast<std::size_t>(q)] = static_cast<PetscInt>(d);
         else
-          prescribed_.push_back(static_cast<PetscInt>(d));
+          full_ = false;  // not a numbering of these equations: the reduced system
       }
-      n_ = layout_.num_dofs();
-    } else {
-      n_ = n_eq_;
     }
+    if (!full_) {
+      dof_of_eq_.clear();
+      prescribed_.clear();
+    }
+    n_ = full_ ? layout_.num_dofs() : n_eq_;
     const auto map = [&](Index q) {
       return full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : static_cast<PetscInt>(q);
     };
