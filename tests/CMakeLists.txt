@@ -13,8 +13,15 @@ function(meld_add_test_folder folder)
   endif()
   set(target meld_test_${folder})
   add_executable(${target} ${sources} $<TARGET_OBJECTS:meld_test_main>)
-  # The optional backends found (meld::cholmod, meld::umfpack), as a user links them.
-  target_link_libraries(${target} PRIVATE meld_dev doctest::doctest ${MELD_BACKEND_TARGETS})
+  # The optional backends found (meld::cholmod, meld::umfpack, meld::petsc), as a user links them.
+  # PETSc only where it is used: solve/ (test_solver_choice solves with every solver of the build)
+  # and tests/petsc; elsewhere its global typedefs (::Vec, ::Mat) would make the meld::Vec of a
+  # test that says `using namespace meld` ambiguous.
+  set(backends ${MELD_BACKEND_TARGETS})
+  if(NOT folder STREQUAL "solve")
+    list(REMOVE_ITEM backends meld::petsc)
+  endif()
+  target_link_libraries(${target} PRIVATE meld_dev doctest::doctest ${backends})
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${target} PRIVATE MELD_ENABLE_ASSERTS=1)
   doctest_discover_tests(${target} TEST_PREFIX "${folder}: " PROPERTIES LABELS ${folder})
