@@ -25,6 +25,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <optional>
 #include <random>
@@ -136,11 +137,18 @@ std::pair<meld::PointMatrix<3>, meld::PointMatrix<3>> default_input() {
   return {X, P};
 }
 
+/// max(a, b) that keeps a NaN: std::max(0.0, NaN) is 0, which would print a perfect partition of
+/// unity over NaN values.
+double nan_max(double a, double b) {
+  return std::isnan(a) || std::isnan(b) ? std::numeric_limits<double>::quiet_NaN() : std::max(a, b);
+}
+
 struct Summary {
   std::map<meld::ShapeStatus, long> statuses;
   long support_min = 1 << 30, support_max = 0;
   double support_sum = 0, iterations_sum = 0;
-  double pu_err = 0, lin_err = 0, grad_pu_err = 0, grad_lin_err = 0;
+  double pu_err = 0, lin_err = 0, grad_pu_err = 0, grad_lin_err = 0;  // NaN once any error is NaN
+  long inconsistent = 0;  // converged points whose values fail the check below (must stay 0)
   double seconds = 0;
 };
 
@@ -196,11 +204,16 @@ int run(const Options& o, const meld::PointMatrix<Dim>& X, const meld::PointMatr
       continue;
     }
     // Consistency of what we are about to write: sum N = 1, sum N X = x, sum dN = 0, sum X dN^T = I.
-    sum.pu_err = std::max(sum.pu_err, std::abs(v.N().sum() - 1.0));
-    sum.lin_err = std::max(sum.lin_err, (s.X() * v.N() - x).norm() / diag);
-    sum.grad_pu_err = std::max(sum.grad_pu_err, v.dN().rowwise().sum().norm() * diag);
-    sum.grad_lin_err =
-        std::max(sum.grad_lin_err, (s.X() * v.dN().transpose() - meld::Mat<Dim>::Identity()).norm());
+    const double errs[4] = {std::abs(v.N().sum() - 1.0), (s.X() * v.N() - x).norm() / diag,
+                            v.dN().rowwise().sum().norm() * diag,
+                            (s.X() * v.dN().transpose() - meld::Mat<Dim>::Identity()).norm()};
+    sum.pu_err = nan_max(sum.pu_err, errs[0]);
+    sum.lin_err = nan_max(sum.lin_err, errs[1]);
+    sum.grad_pu_err = nan_max(sum.grad_pu_err, errs[2]);
+    sum.grad_lin_err = nan_max(sum.grad_lin_err, errs[3]);
+    // The family promised finite, consistent values; a point that breaks the promise is a failure.
+    if (!v.N().allFinite() || !v.dN().allFinite() || !std::isfinite(errs[0] + errs[1] + errs[2] + errs[3]))
+      ++sum.inconsistent;
     for (int a = 0; a < s.n; ++a) {
       prefix();
       sf_csv << s.nodes[static_cast<std::size_t>(a)] << ',' << v.N()[a];
@@ -211,7 +224,8 @@ int run(const Options& o, const meld::PointMatrix<Dim>& X, const meld::PointMatr
   nodes_csv.commit();
   sf_csv.commit();
 
-  const long failed = static_cast<long>(P.cols()) - sum.statuses[meld::ShapeStatus::converged];
+  const long failed =
+      static_cast<long>(P.cols()) - sum.statuses[meld::ShapeStatus::converged] + sum.inconsistent;
   if (!o.quiet) {
     std::printf("meld shape_functions: %s, %s weight, %dD, d_max = %.3g\n", o.family.c_str(),
                 o.weight.c_str(), Dim, o.dmax);
@@ -222,6 +236,7 @@ int run(const Options& o, const meld::PointMatrix<Dim>& X, const meld::PointMatr
                 sum.support_sum / static_cast<double>(P.cols()), sum.support_max);
     std::printf("  status:");
     for (auto& [st, n] : sum.statuses) std::printf("  %s %ld", std::string(meld::to_string(st)).c_str(), n);
+    if (sum.inconsistent > 0) std::printf("  non-finite despite converged %ld", sum.inconsistent);
     std::printf("\n  mean Newton iterations %.2f\n", sum.iterations_sum / static_cast<double>(P.cols()));
     std::printf(
         "  max |sum N - 1| %.2e   |sum N X - x|/diag %.2e   |sum grad N|*diag %.2e   "

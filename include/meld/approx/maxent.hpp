@@ -4,6 +4,7 @@
 /// Gaussian prior are the local max-ent (LME) functions of Arroyo & Ortiz (2006). DESIGN.md 3.1;
 /// docs/theory.md ("Local maximum-entropy shape functions") derives every formula used here.
 
+#include <meld/approx/detail/consistency.hpp>
 #include <meld/approx/detail/weight_packet.hpp>
 #include <meld/approx/weight.hpp>
 #include <meld/core/concepts.hpp>
@@ -100,6 +101,7 @@ struct Control {
   double tol;
   int max_iterations;
   bool faces;
+  bool* on_face;  // set when the solution is that of a hull face (grad N is then a surface gradient)
 };
 
 // Where a level writes its result: N (n entries; may be the level's own e column) and grad N,
@@ -110,6 +112,10 @@ struct Sink {
   double* const* G;
   double* dN = nullptr;
   double scale = 1.0;
+  // The top level only: the sums of the consistency check (ConsistencySums) in scaled units, y_a
+  // and s grad N_a, taken in the pass that writes N and grad N: sum N, sum N y (K), sum g (K),
+  // sum y_i g_j (K x K, column-major).
+  double* sums = nullptr;
 };
 
 // How accumulate() gets exp(-lambda.y_a - shift): at lambda = 0 it is 1 (no exp at all); direct:
@@ -189,7 +195,7 @@ bool inverse_spd(const MatK<K>& H, MatK<K>& Hi) {
   if constexpr (K == 1) {
     if (!(H(0, 0) > 0.0) || !std::isfinite(H(0, 0))) return false;
     Hi(0, 0) = 1.0 / H(0, 0);
-    return true;
+    return std::isfinite(Hi(0, 0));  // a subnormal H has no representable inverse
   } else if constexpr (K == 2) {
     const double det = H(0, 0) * H(1, 1) - H(0, 1) * H(0, 1);
     if (!(H(0, 0) > 0.0 && H(1, 1) > 0.0 && det > singular_ratio * H(0, 0) * H(1, 1)) || !std::isfinite(det))
@@ -198,7 +204,7 @@ bool inverse_spd(const MatK<K>& H, MatK<K>& Hi) {
     Hi(0, 0) = H(1, 1) * id;
     Hi(1, 1) = H(0, 0) * id;
     Hi(0, 1) = Hi(1, 0) = -H(0, 1) * id;
-    return true;
+    return Hi.allFinite();  // a det in the subnormals passes the ratio test but has no inverse
   } else {
     const double c00 = H(1, 1) * H(2, 2) - H(1, 2) * H(1, 2);
     const double c01 = H(0, 2) * H(1, 2) - H(0, 1) * H(2, 2);
@@ -218,7 +224,7 @@ bool inverse_spd(const MatK<K>& H, MatK<K>& Hi) {
     Hi(0, 1) = Hi(1, 0) = c01 * id;
     Hi(0, 2) = Hi(2, 0) = c02 * id;
     Hi(1, 2) = Hi(2, 1) = c12 * id;
-    return true;
+    return Hi.allFinite();  // a det in the subnormals passes the ratio test but has no inverse
   }
 }
 
@@ -354,8 +360,16 @@ bool finalize(const Level<K>& L, const Moments<K>& mo, const Sink& out) {
       gbar[d] = gb[d].sum() * iz;
       for (int b = d; b < K; ++b) A(d, b) = A(b, d) = acc[k++].sum() * iz;
     }
-    const MatK<K> B = (MatK<K>::Identity() - A + gbar * mo.r.transpose()) * Hi;
+    // B H = C must hold to round-off for sum X (x) grad N = I; the adjugate inverse alone leaves an
+    // error of eps cond(H), so one step of iterative refinement follows.
+    const MatK<K> C = MatK<K>::Identity() - A + gbar * mo.r.transpose();
+    MatK<K> B = C * Hi;
+    B += (C - B * mo.H) * Hi;
     const VecK<K> c = -gbar - B * mo.r;  // n_a [B y_a + c]
+    Pack cs = Pack::Zero(), cl[K], cg[K], cm[K * K];
+    for (auto& p : cl) p.setZero();
+    for (auto& p : cg) p.setZero();
+    for (auto& p : cm) p.setZero();
     for (int i = 0; i < L.n_pad; i += lanes) {
       const Pack ex = load(L.e + i) * iz;
       const Pack N = load(L.w + i) * ex;
@@ -374,11 +388,36 @@ bool finalize(const Level<K>& L, const Moments<K>& mo, const Sink& out) {
       } else {
         for (int d = 0; d < K; ++d) store(out.G[d] + i, g.col(d).array());
       }
-      store(out.N + i, N * linearised_step(i));  // after the loads: out.N may be L.e
+      const Pack Nf = N * linearised_step(i);
+      store(out.N + i, Nf);  // after the loads: out.N may be L.e
+      cs += Nf;
+      for (int d = 0; d < K; ++d) {
+        cl[d] += Nf * y[d];
+        cg[d] += g.col(d).array();
+        for (int b = 0; b < K; ++b) cm[b * K + d] += y[d] * g.col(b).array();
+      }
+    }
+    if (out.sums) {
+      out.sums[0] = cs.sum();
+      for (int d = 0; d < K; ++d) {
+        out.sums[1 + d] = cl[d].sum();
+        out.sums[1 + K + d] = cg[d].sum();
+      }
+      for (int j = 0; j < K * K; ++j) out.sums[1 + 2 * K + j] = cm[j].sum();
     }
   } else {
-    for (int i = 0; i < L.n_pad; i += lanes)
-      store(out.N + i, load(L.w + i) * load(L.e + i) * (iz * linearised_step(i)));
+    Pack cs = Pack::Zero(), cl[K];
+    for (auto& p : cl) p.setZero();
+    for (int i = 0; i < L.n_pad; i += lanes) {
+      const Pack Nf = load(L.w + i) * load(L.e + i) * (iz * linearised_step(i));
+      store(out.N + i, Nf);
+      cs += Nf;
+      for (int d = 0; d < K; ++d) cl[d] += Nf * load(L.y[d] + i);
+    }
+    if (out.sums) {
+      out.sums[0] = cs.sum();
+      for (int d = 0; d < K; ++d) out.sums[1 + d] = cl[d].sum();
+    }
   }
   return true;
 }
@@ -458,6 +497,7 @@ ShapeStatus on_face_k(Level<K>& L, const Face<K>& f, const Pool& pool, int idx_c
 template <int K, bool Grad>
 ShapeStatus on_face(Level<K>& L, const Face<K>& f, const Pool& pool, int idx_col, const Control& ctl,
                     VecK<K>& lam, int& iters, const Sink& out) {
+  if (ctl.on_face) *ctl.on_face = true;
   if (f.k == 0) {  // a hull vertex: N = 1 on the node at x (prior-weighted if several coincide)
     double sw = 0.0;
     for (int a = 0; a < L.n; ++a)
@@ -667,8 +707,11 @@ class MaxEnt {
   ///   `dN` are set to 0.
   /// @return converged, too_few_nodes (fewer than Dim + 1 nodes with non-zero prior), outside_hull
   ///   (x outside the convex hull of those nodes: lambda runs away), singular (coplanar / collinear
-  ///   nodes: H singular) or not_converged. Never throws (beyond `out` growing its storage, and
-  ///   MELD_ASSERT on misuse: one radius per node, radii > 0).
+  ///   nodes: H singular), not_converged, invalid_input (a non-finite coordinate or radius, a
+  ///   radius <= 0: checked before any arithmetic), non_finite or inaccurate (the computed N and
+  ///   grad N miss the check of docs/concepts.md#shapefunctionfamily: they are checked, not
+  ///   trusted). Never throws (beyond `out` growing its storage, and MELD_ASSERT on misuse: one
+  ///   radius per node).
   ShapeStatus evaluate(const Vec<Dim>& x, Eigen::Ref<const PointMatrix<Dim>> nodes,
                        Eigen::Ref<const Eigen::VectorXd> radii, ShapeValues<Dim>& out) const {
     return run<true>(x, nodes, radii, out, nullptr);
@@ -701,6 +744,12 @@ class MaxEnt {
     if (out.capacity() < n_pad) out.resize(n_pad);
     out.resize(n);
     out.iterations = 0;
+    if (!detail::valid_shape_input<Dim>(x, nodes, radii)) {
+      // Before any arithmetic: a NaN must not reach the counting cast below.
+      out.N().setZero();
+      if constexpr (Grad) out.dN().setZero();
+      return out.status = ShapeStatus::invalid_input;
+    }
     const mx::Pool pool{out.scratch_v.data(), out.scratch_m.data(), n_pad};
     mx::Level<Dim> L;
     for (int d = 0; d < Dim; ++d) L.y[d] = pool.col(d);
@@ -719,7 +768,6 @@ class MaxEnt {
       for (int d = 0; d < Dim; ++d) L.y[d][a] = 0.0;
       L.e[a] = 1.0;
     }
-    MELD_ASSERT(n == 0 || radii.minCoeff() > 0.0, "MaxEnt::evaluate: support radii must be positive");
     std::copy(radii.data(), radii.data() + n, L.e);  // d_a, for the packet loops
     double* const dist = G[0];                       // free until the end
     mx::Pack dall = mx::Pack::Zero(), cnt = dall, dsum = dall, dmax = dall;
@@ -771,10 +819,27 @@ class MaxEnt {
       L.yall = dall.maxCoeff() * inv_s;
       L.ymax = dmax.maxCoeff() * inv_s;
       if (lambda0 && lambda0->allFinite()) lam = *lambda0 * s;
-      const mx::Control ctl{params_.tolerance, params_.max_iterations, params_.boundary_detection};
+      bool on_face = false;
+      const mx::Control ctl{params_.tolerance, params_.max_iterations, params_.boundary_detection, &on_face};
       // N and dN are written for whole packets: out's storage was grown to n_pad above.
-      const mx::Sink sink{out.N().data(), G, Grad ? out.dN().data() : nullptr, inv_s};
+      double sums[1 + 2 * Dim + Dim * Dim] = {};
+      const mx::Sink sink{out.N().data(), G, Grad ? out.dN().data() : nullptr, inv_s, sums};
       st = mx::solve<Dim, Grad>(L, pool, 2 * Dim + 4, ctl, lam, out.iterations, sink);
+      // The status is a promise: N and grad N are checked, not trusted. R = s max |y_a| over the
+      // nodes of non-zero prior. The sums come from the last pass, except on a hull face, where
+      // the lower-dimensional solution is spread back and checked afresh.
+      if (st == ShapeStatus::converged && on_face) {
+        st = detail::check_shape_functions<Dim, Grad>(x, nodes, out, s * L.ymax, true);
+      } else if (st == ShapeStatus::converged) {
+        detail::ConsistencySums<Dim> chk;
+        chk.sum = sums[0];
+        for (int d = 0; d < Dim; ++d) {
+          chk.lin[d] = sums[1 + d];
+          chk.gsum[d] = sums[1 + Dim + d];
+        }
+        for (int j = 0; j < Dim * Dim; ++j) chk.M(j % Dim, j / Dim) = sums[1 + 2 * Dim + j];
+        st = detail::judge_consistency<Dim, Grad>(chk, L.ymax);
+      }
       if (st == ShapeStatus::converged) out.lambda = lam * inv_s;
     }
     if (st != ShapeStatus::converged) {

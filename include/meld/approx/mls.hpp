@@ -7,6 +7,7 @@
 /// Math. Comp. 37 (1981) 141-158; T. Belytschko, Y.Y. Lu, L. Gu, "Element-free Galerkin methods",
 /// Int. J. Numer. Meth. Engng 37 (1994) 229-256. docs/theory_mls.md has the derivation.
 
+#include <meld/approx/detail/consistency.hpp>
 #include <meld/approx/detail/weight_packet.hpp>
 #include <meld/approx/weight.hpp>
 #include <meld/core/concepts.hpp>
@@ -42,8 +43,14 @@ namespace meld {
 /// Nodes with zero weight get exactly `N_a = 0`, `grad N_a = 0`. Fewer than `Dim + 1` nodes with a
 /// non-zero weight give ShapeStatus::too_few_nodes; a moment matrix whose reciprocal condition
 /// number (1-norm, in the scaled basis) is below `Params::rcond` (collinear or coplanar nodes) gives
-/// ShapeStatus::singular. Nothing throws and, once `out` has grown to the largest support, nothing
-/// allocates.
+/// ShapeStatus::singular. Both solves with A get one step of iterative refinement when their
+/// residual is above round-off (the cofactor inverse alone leaves a residual of eps cond(A), and
+/// the residual of `A gamma = e_1` is exactly the error of partition of unity and linear
+/// reproduction). A non-finite coordinate or radius, or a radius <= 0, gives
+/// ShapeStatus::invalid_input before any arithmetic; computed values that are not finite or miss
+/// the consistency check (docs/concepts.md#shapefunctionfamily) give ShapeStatus::non_finite or
+/// ShapeStatus::inaccurate. Nothing throws and, once `out` has grown to the largest support,
+/// nothing allocates.
 ///
 /// @tparam Dim 2 or 3.
 /// @tparam W the weight function (a WeightFunction), CubicSpline by default.
@@ -126,8 +133,9 @@ class MLS {
     out.n = n;
     out.iterations = 0;
     out.lambda.setZero();
+    // Before any arithmetic: a zero radius would divide 0 by 0 below, a NaN pass every test.
+    if (!detail::valid_shape_input<Dim>(x, nodes, radii)) return fail<Grad>(out, ShapeStatus::invalid_input);
     if (n < Dim + 1) return fail<Grad>(out, ShapeStatus::too_few_nodes);
-    MELD_ASSERT(radii.minCoeff() > 0.0, "MLS::evaluate: support radii must be positive");
 
     // Scratch, each an np-array: w, c, r in scratch_v; xi_k (k < Dim) in scratch_m.
     double* const w = out.scratch_v.col(0).data();
@@ -162,6 +170,7 @@ class MLS {
       for (int l = 0; l <= k; ++l) acc_wxx[k][l].setZero();
     }
     int active = 0;
+    Packet rmax2 = Packet::Zero();  // largest |xi_a|^2 over nodes of non-zero weight
     for (int a = 0; a < np; a += L) {
       // One division per node: q = s / (|xi_a| d_a) gives r_a = |X_a - x| / d_a = |xi_a|^2 q and
       // c_a = w'(r_a) q, so that s grad w_a = -c_a xi_a. The floor on |xi_a| keeps q finite at
@@ -173,6 +182,8 @@ class MLS {
       detail::WeightPacket<W>::eval(weight_, ra, wa, dwa);
       at(w, a) = wa;
       active += static_cast<int>((wa > 0.0).count());
+      // min(w 1e300 1e300, 1) is exactly 1 for every positive weight, 0 for w = 0 (branch-free).
+      rmax2 = rmax2.max(rho2 * (wa * 1e300 * 1e300).min(1.0));
       if constexpr (Grad) at(c, a) = dwa * q;
       acc_w += wa;
       for (int k = 0; k < Dim; ++k) {
@@ -201,8 +212,21 @@ class MLS {
 
     // phi_a = gamma^T p_a with gamma = A^{-1} e_1; N_a = w_a phi_a. Then u_a = c_a phi_a and
     // G = E + sum_a u_a p_a xi_a^T (its lower Dim x Dim block is symmetric).
-    const Eigen::Matrix<double, Dim + 1, 1> gamma = Ainv.col(0);
+    // sum_a N_a p_a = A gamma: partition of unity and linear reproduction are exactly the residual
+    // of A gamma = e_1. The cofactor inverse is not backward stable (its residual grows like
+    // eps cond(A), 1e-6 at rcond 1e-10), so one step of iterative refinement brings the residual
+    // down to round-off in A; the same for Gamma below. A well-conditioned A (nearly every point)
+    // leaves a residual of a few eps and skips the step.
+    Eigen::Matrix<double, Dim + 1, 1> gamma = Ainv.col(0);
+    {
+      Eigen::Matrix<double, Dim + 1, 1> res = -(A * gamma);
+      res[0] += 1.0;
+      if (!(res.cwiseAbs().maxCoeff() <= refine_below)) gamma.noalias() += Ainv * res;
+    }
     double* const N = out.N().data();
+    // The sums of the consistency check ride along with the passes that write N and grad N.
+    Packet chk_n = Packet::Zero(), chk_nx[Dim];
+    for (auto& p : chk_nx) p.setZero();
     Packet acc_ux[Dim], acc_uxx[Dim][Dim];
     if constexpr (Grad)
       for (int k = 0; k < Dim; ++k) {
@@ -212,7 +236,10 @@ class MLS {
     for (int a = 0; a < np; a += L) {
       Packet ph = gamma[0] + gamma[1] * at(xi, a);
       for (int k = 1; k < Dim; ++k) ph += gamma[k + 1] * at(xi + k * np, a);
-      at(N, a) = at(w, a) * ph;
+      const Packet Na = at(w, a) * ph;
+      at(N, a) = Na;
+      chk_n += Na;
+      for (int k = 0; k < Dim; ++k) chk_nx[k] += Na * at(xi + k * np, a);
       if constexpr (Grad) {
         const Packet u = at(c, a) * ph;
         at(c, a) = u;
@@ -223,6 +250,9 @@ class MLS {
         }
       }
     }
+    detail::ConsistencySums<Dim> chk;
+    chk.sum = chk_n.sum();
+    for (int k = 0; k < Dim; ++k) chk.lin[k] = chk_nx[k].sum();
     if constexpr (Grad) {
       Eigen::Matrix<double, Dim + 1, Dim> G;
       for (int k = 0; k < Dim; ++k) {
@@ -231,20 +261,39 @@ class MLS {
       }
       // grad N_a = (w_a Gamma^T p_a - u_a xi_a) / s, Gamma = A^{-1} G, written straight into the
       // Dim x n layout of dN() (its storage has room for the padded lanes).
-      const Eigen::Matrix<double, Dim + 1, Dim> Gam = inv_s * (Ainv * G);
+      Eigen::Matrix<double, Dim + 1, Dim> Gam = Ainv * G;
+      Eigen::Matrix<double, Dim + 1, Dim> res = G - A * Gam;
+      if (!(res.cwiseAbs().maxCoeff() <= refine_below)) {
+        Gam.noalias() += Ainv * res;
+        res = G - A * Gam;
+      }
+      const Eigen::Matrix<double, Dim + 1, Dim> Gs = inv_s * Gam;  // Gamma = A^{-1} G / s
       double* const dN = out.dN().data();
+      Packet chk_g[Dim];
+      for (auto& p : chk_g) p.setZero();
       for (int a = 0; a < np; a += L) {
         const Packet wa = at(w, a), ua = inv_s * at(c, a);
         Packet gk[Dim];
         for (int k = 0; k < Dim; ++k) {
-          gk[k] = Gam(0, k) + Gam(1, k) * at(xi, a);
-          for (int l = 1; l < Dim; ++l) gk[k] += Gam(l + 1, k) * at(xi + l * np, a);
+          gk[k] = Gs(0, k) + Gs(1, k) * at(xi, a);
+          for (int l = 1; l < Dim; ++l) gk[k] += Gs(l + 1, k) * at(xi + l * np, a);
           gk[k] = wa * gk[k] - ua * at(xi + k * np, a);
+          chk_g[k] += gk[k];
         }
         for (int l = 0; l < L; ++l)
           for (int k = 0; k < Dim; ++k) dN[(a + l) * Dim + k] = gk[k][l];
       }
+      // In the scaled unit: xi_a = (X_a - x) / s, and s grad N_a. With g_a = s grad N_a =
+      // w_a X^T p_a - u_a xi_a, X = s Gamma, the sum over the nodes is exactly
+      //   M = sum xi_a (x) g_a = A[1:, :] X - (G[1:, :] - I) = I - (G - A X)[1:, :],
+      // the residual of the refined solve: M comes from it at O(Dim^3) cost instead of Dim^2 more
+      // products per node (the per-node rounding it leaves out is eps times the terms).
+      for (int k = 0; k < Dim; ++k) chk.gsum[k] = s * chk_g[k].sum();
+      chk.M = Mat<Dim>::Identity() - res.template bottomRows<Dim>();
     }
+    // The status is a promise: N and grad N are checked, not trusted (R / s = max |xi_a|).
+    const ShapeStatus st = detail::judge_consistency<Dim, Grad>(chk, std::sqrt(rmax2.maxCoeff()));
+    if (st != ShapeStatus::converged) return fail<Grad>(out, st);
     return out.status = ShapeStatus::converged;
   }
 
@@ -254,6 +303,9 @@ class MLS {
     if constexpr (Grad) out.dN().setZero();
     return out.status = s;
   }
+
+  // Residual (max norm) of A X = B above which a solve gets one step of iterative refinement.
+  static constexpr double refine_below = 1e-3 * shape_consistency_tolerance;
 
   Params params_;
   W weight_;

@@ -19,7 +19,18 @@ enum class ShapeStatus {
   outside_hull,   ///< the point lies outside the convex hull of the support (max-ent diverges).
   singular,       ///< singular moment matrix / Hessian: collinear or coplanar support nodes.
   not_converged,  ///< the iteration hit its limit without meeting the tolerance.
+  invalid_input,  ///< a non-finite coordinate or radius, or a support radius <= 0 (nothing was computed).
+  non_finite,     ///< the computed N or grad N holds a NaN or an infinity.
+  inaccurate,     ///< N or grad N misses partition of unity or linear reproduction by more than
+                  ///< shape_consistency_tolerance (docs/concepts.md#shapefunctionfamily).
 };
+
+/// Tolerance of the consistency check that every family runs before it reports `converged`:
+/// with `R` the largest distance from the point to a node with `N_a != 0`,
+/// `|sum N_a - 1|`, `|sum N_a (X_a - x)| / R`, `R |sum grad N_a|` and
+/// `|sum (X_a - x) (x) grad N_a - I|` (max norms) must all be at most this
+/// (docs/concepts.md#shapefunctionfamily says why this value).
+inline constexpr double shape_consistency_tolerance = 1e-10;
 
 /// Human-readable name of a status, as written to CSV files and error messages.
 constexpr std::string_view to_string(ShapeStatus s) noexcept {
@@ -34,6 +45,12 @@ constexpr std::string_view to_string(ShapeStatus s) noexcept {
       return "singular";
     case ShapeStatus::not_converged:
       return "not_converged";
+    case ShapeStatus::invalid_input:
+      return "invalid_input";
+    case ShapeStatus::non_finite:
+      return "non_finite";
+    case ShapeStatus::inaccurate:
+      return "inaccurate";
   }
   return "unknown";
 }
