@@ -10,6 +10,7 @@
 #include <Eigen/QR>
 
 #include <cmath>
+#include <cstdint>
 #include <random>
 #include <type_traits>
 #include <vector>
@@ -467,6 +468,48 @@ TEST_CASE_TEMPLATE("MLS at a node position and with gathered supports from Suppo
       REQUIRE(mls.evaluate_values(xm, sup.X(), sup.d(), vm) == meld::ShapeStatus::converged);
       const Eigen::VectorXd fd = (vp.N() - vm.N()) / (2 * eps);
       CHECK((fd.transpose() - v.dN().row(k)).cwiseAbs().maxCoeff() < 1e-6 * v.dN().cwiseAbs().maxCoeff());
+    }
+  }
+}
+
+TEST_CASE_TEMPLATE("SupportSearch finds the supports of scale 1 at scales 1e-200 and 1e300", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  // Squared radii underflow (no support holds anything) or overflow (every support holds
+  // everything) at extreme scales; the search works in coordinates scaled by a power of two.
+  constexpr int Dim = T::value;
+  const auto P = lattice<Dim>(6, 0.2, 0.3, meld::Vec<Dim>::Zero(), 5u);
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  Eigen::VectorXd d(P.cols());
+  for (Eigen::Index i = 0; i < d.size(); ++i) d[i] = 0.25 + 0.2 * u(rng);
+  std::vector<meld::Vec<Dim>> xs;
+  for (int q = 0; q < 40; ++q) xs.push_back(meld::Vec<Dim>::NullaryExpr([&] { return u(rng); }));
+  const meld::KdTree<Dim> tree(P);
+  const meld::SupportSearch<Dim> ref(tree, d);
+  CHECK(ref.scale_exponent() == 0);
+  for (const double scale : {1e-200, 1e300}) {
+    CAPTURE(scale);
+    const meld::KdTree<Dim> ts(P * scale);
+    const meld::SupportSearch<Dim> search(ts, d * scale);
+    CHECK(search.scale_exponent() != 0);
+    CHECK(search.max_radius() == doctest::Approx(ref.max_radius() * scale).epsilon(1e-15));
+    meld::Support<Dim> a, b;
+    meld::SupportCandidates<Dim> ca, cb;
+    std::vector<std::uint64_t> ba, bb;
+    for (const auto& x : xs) {
+      ref.query(x, a);
+      search.query(x * scale, b);
+      REQUIRE(a.n > 0);
+      CHECK(a.nodes == b.nodes);
+      CHECK(b.X().isApprox(a.X() * scale, 1e-15));
+      CHECK(b.d().isApprox(a.d() * scale, 1e-15));
+      ref.candidates(x, 0.1, ca);
+      search.candidates(x * scale, 0.1 * scale, cb);
+      CHECK(ca.nodes == cb.nodes);
+      ba.assign(static_cast<std::size_t>(ca.words()), 0);
+      bb.assign(static_cast<std::size_t>(cb.words()), 0);
+      CHECK(ref.mask(x, ca, ba.data()) == search.mask(x * scale, cb, bb.data()));
+      CHECK(ba == bb);
     }
   }
 }

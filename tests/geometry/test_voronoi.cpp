@@ -813,3 +813,64 @@ TEST_CASE_TEMPLATE("several coincident pairs: the error names the lowest failing
   CHECK_THROWS_WITH_AS(meld::voronoi_cell(tree, 1500, Box<Dim>{}),
                        doctest::Contains("nodes 7 and 1500 coincide"), meld::Error);
 }
+
+TEST_CASE_TEMPLATE("any finite scale terminates with the cells of scale 1: clouds at 1e-200 and 1e300", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  // Squared distances underflow below about 1e-170 and overflow at 1e300: the neighbour search
+  // stopped growing its radius and looped forever. Now the cloud is scaled by a power of two.
+  constexpr int Dim = T::value;
+  const auto P = random_cloud<Dim>(300, 41);
+  const KdTree<Dim> tree(P);
+  const Box<Dim> unit;
+  meld::VoronoiOptions opt;
+  opt.keep_vertices = true;
+  const auto ref = meld::voronoi(tree, unit, opt);
+  std::vector<Box<Dim>> boxes(static_cast<std::size_t>(P.cols()));
+  for (Index I = 0; I < P.cols(); ++I)
+    boxes[static_cast<std::size_t>(I)] = {(P.col(I).array() - 3 * ref.h[I]).max(0.0).matrix(),
+                                          (P.col(I).array() + 3 * ref.h[I]).min(1.0).matrix()};
+  for (const double scale : {1e-200, 1e-170, 1e150, 1e300}) {
+    CAPTURE(scale);
+    const PointMatrix<Dim> Ps = P * scale;
+    const KdTree<Dim> ts(Ps);
+    const Box<Dim> box{unit.lo * scale, unit.hi * scale};
+    const auto vd = meld::voronoi(ts, box, opt);
+    CHECK(vd.neighbour_offsets == ref.neighbour_offsets);
+    CHECK(vd.neighbour_ids == ref.neighbour_ids);
+    CHECK((vd.h / scale - ref.h).cwiseAbs().maxCoeff() <= 1e-12 * ref.h.maxCoeff());
+    // A volume is compared where it is a representable number (1e-600 in 3D at 1e-200 is not).
+    const double vscale = std::pow(scale, Dim);
+    if (std::isnormal(vscale))
+      CHECK((vd.volume / vscale - ref.volume).cwiseAbs().maxCoeff() <= 1e-12 * ref.volume.maxCoeff());
+    for (Index I = 0; I < P.cols(); I += 37) {
+      REQUIRE(vd.vertices[static_cast<std::size_t>(I)].size() ==
+              ref.vertices[static_cast<std::size_t>(I)].size());
+      for (std::size_t k = 0; k < vd.vertices[static_cast<std::size_t>(I)].size(); ++k)
+        CHECK((vd.vertices[static_cast<std::size_t>(I)][k] / scale -
+               ref.vertices[static_cast<std::size_t>(I)][k])
+                  .norm() <= 1e-12);
+      const auto c = meld::voronoi_cell(ts, I, box);
+      CHECK(c.neighbours == as_vector<Dim>(ref.neighbours(I)));
+      CHECK(c.h / scale == doctest::Approx(ref.h[I]).epsilon(1e-12));
+    }
+    std::vector<Box<Dim>> sboxes = boxes;
+    for (auto& b : sboxes) b = {b.lo * scale, b.hi * scale};
+    const auto pn = meld::voronoi(ts, std::span<const Box<Dim>>(sboxes));
+    CHECK(pn.neighbour_ids == ref.neighbour_ids);
+    CHECK((pn.h / scale - ref.h).cwiseAbs().maxCoeff() <= 1e-12 * ref.h.maxCoeff());
+    // Coincident nodes are still named, with the distance at the input's scale.
+    PointMatrix<Dim> Pc = Ps;
+    Pc.col(5) = Pc.col(9);
+    const KdTree<Dim> tc(Pc);
+    CHECK_THROWS_WITH_AS(meld::voronoi(tc, box), doctest::Contains("nodes 5 and 9 coincide"), meld::Error);
+  }
+}
+
+TEST_CASE("a power-of-two scale gives the cells of scale 1 to the last bit") {
+  const auto P = random_cloud<3>(200, 43);
+  const auto ref = meld::voronoi(KdTree<3>(P), Box<3>{});
+  const PointMatrix<3> Ps = P * 0x1p-700;
+  const auto vd = meld::voronoi(KdTree<3>(Ps), Box<3>{Vec<3>::Zero(), Vec<3>::Constant(0x1p-700)});
+  CHECK(vd.neighbour_ids == ref.neighbour_ids);
+  CHECK((vd.h * 0x1p700 - ref.h).cwiseAbs().maxCoeff() == 0.0);
+}

@@ -11,6 +11,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
@@ -47,10 +48,12 @@ struct Support {
 /// (SupportSearch::mask and gather), with the same result as a query of its own.
 template <int Dim>
 struct SupportCandidates {
-  std::vector<Index> nodes;                      ///< node ids, ascending
-  Eigen::Matrix<double, Eigen::Dynamic, Dim> X;  ///< `size() x Dim`: column d holds the d-th coordinates
-  Eigen::VectorXd r2;                            ///< squared radii `d_I^2`
-  std::vector<Neighbour> hits;                   ///< kd-tree scratch
+  std::vector<Index> nodes;  ///< node ids, ascending
+  /// `size() x Dim`: column d holds the d-th coordinates, in the search's working coordinates
+  /// (the input's times 2^SupportSearch::scale_exponent(), which is 0 unless the scale is extreme)
+  Eigen::Matrix<double, Eigen::Dynamic, Dim> X;
+  Eigen::VectorXd r2;           ///< squared radii `d_I^2`, in the same working coordinates
+  std::vector<Neighbour> hits;  ///< kd-tree scratch
   int size() const { return static_cast<int>(nodes.size()); }
   /// Words of a membership mask over the candidates (one bit per candidate).
   int words() const { return (size() + 63) / 64; }
@@ -58,6 +61,14 @@ struct SupportCandidates {
 
 /// Nodes with individual support radii over a kd-tree: answers "which supports contain x".
 /// The tree is referenced, not owned, and must outlive this object.
+///
+/// Distances are compared squared, which underflows for radii below about 1e-150 (no node would
+/// contain anything) and overflows above about 1e150 (every node would contain everything). When
+/// the largest radius lies outside [2^-64, 2^64] the search keeps its own copy of the tree in
+/// coordinates scaled by the power of two 2^e that brings that radius into [1, 2), and scales
+/// each query point the same way; scaling by a power of two is exact, so the supports are those
+/// of the same cloud at scale 1, for any finite input. Support::X() and Support::d() are always
+/// the input's positions and radii.
 template <int Dim>
 class SupportSearch {
  public:
@@ -76,17 +87,33 @@ class SupportSearch {
       if (!(radii[i] > 0.0) || !std::isfinite(radii[i]))
         raise("SupportSearch: support radius of node ", i, " is ", radii[i], ", expected a positive number");
     radii_ = std::move(radii);
-    radii2_ = radii_.array().square();
+    const double max_r = radii_.size() ? radii_.maxCoeff() : 0.0;
+    e_ = max_r > 0.0 && (max_r < 0x1p-64 || max_r > 0x1p64) ? -std::ilogb(max_r) : 0;
+    scaled_.reset();
+    if (e_ != 0) {
+      PointMatrix<Dim> P = tree_->points();
+      for (Index j = 0; j < P.cols(); ++j)
+        for (int k = 0; k < Dim; ++k) P(k, j) = std::ldexp(P(k, j), e_);
+      scaled_ = std::make_shared<const KdTree<Dim>>(std::move(P));
+    }
+    work_radii_ = radii_;
+    if (e_ != 0)
+      for (Eigen::Index i = 0; i < work_radii_.size(); ++i) work_radii_[i] = std::ldexp(radii_[i], e_);
+    radii2_ = work_radii_.array().square();
     max_r2_ = radii2_.size() ? radii2_.maxCoeff() : 0.0;
   }
 
+  /// The working coordinates are the input's times 2^scale_exponent() (0 unless the radii are
+  /// below 2^-64 or above 2^64).
+  int scale_exponent() const { return e_; }
+
   const KdTree<Dim>& tree() const { return *tree_; }
   const Eigen::VectorXd& radii() const { return radii_; }
-  double max_radius() const { return std::sqrt(max_r2_); }
+  double max_radius() const { return std::ldexp(std::sqrt(max_r2_), -e_); }
 
   /// Fill `s` with every node I such that `|x - X_I| < d_I`, ids ascending, gathered.
   void query(const Vec<Dim>& x, Support<Dim>& s) const {
-    tree_->containing(x, radii2_.data(), max_r2_, s.hits);
+    work_tree().containing(to_work(x), radii2_.data(), max_r2_, s.hits);
     std::sort(s.hits.begin(), s.hits.end(), Neighbour::by_index);
     const int n = static_cast<int>(s.hits.size());
     s.resize(n);
@@ -102,13 +129,13 @@ class SupportSearch {
   /// Fill `c` with the nodes whose supports reach the ball `B(centre, r)`, `|centre - X_I| < r + d_I`
   /// (a superset of query(x) for every x with `|x - centre| <= r`).
   void candidates(const Vec<Dim>& centre, double r, SupportCandidates<Dim>& c) const {
-    tree_->reaching(centre, r, radii_.data(), std::sqrt(max_r2_), c.hits);
+    work_tree().reaching(to_work(centre), std::ldexp(r, e_), work_radii_.data(), std::sqrt(max_r2_), c.hits);
     std::sort(c.hits.begin(), c.hits.end(), Neighbour::by_index);
     const auto n = static_cast<Eigen::Index>(c.hits.size());
     c.nodes.resize(c.hits.size());
     c.X.resize(n, Dim);
     c.r2.resize(n);
-    const auto& P = tree_->points();
+    const auto& P = work_tree().points();
     for (Eigen::Index a = 0; a < n; ++a) {
       const Index I = c.hits[static_cast<std::size_t>(a)].index;
       c.nodes[static_cast<std::size_t>(a)] = I;
@@ -120,7 +147,8 @@ class SupportSearch {
   /// Which candidates' supports contain `x` (a point of the ball `c` was gathered for): bit a of
   /// `bits` (`c.words()` words) for candidate a. Returns their number. The squared distance is
   /// summed coordinate by coordinate as the kd-tree sums it, so the set is the one query(x) finds.
-  int mask(const Vec<Dim>& x, const SupportCandidates<Dim>& c, std::uint64_t* bits) const {
+  int mask(const Vec<Dim>& x_in, const SupportCandidates<Dim>& c, std::uint64_t* bits) const {
+    const Vec<Dim> x = to_work(x_in);
     const int n = c.size();
     int count = 0;
     double d2[64];
@@ -164,8 +192,18 @@ class SupportSearch {
   }
 
  private:
+  const KdTree<Dim>& work_tree() const { return scaled_ ? *scaled_ : *tree_; }
+  Vec<Dim> to_work(const Vec<Dim>& x) const {
+    if (e_ == 0) return x;
+    Vec<Dim> y;
+    for (int k = 0; k < Dim; ++k) y[k] = std::ldexp(x[k], e_);
+    return y;
+  }
+
   const KdTree<Dim>* tree_ = nullptr;
-  Eigen::VectorXd radii_, radii2_;
+  std::shared_ptr<const KdTree<Dim>> scaled_;  // the tree in working coordinates, when e_ != 0
+  int e_ = 0;
+  Eigen::VectorXd radii_, work_radii_, radii2_;  // radii2_ and work_radii_ in working coordinates
   double max_r2_ = 0.0;
 };
 

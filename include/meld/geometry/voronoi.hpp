@@ -35,7 +35,9 @@
 /// k > 3 faces meet is stored as coincident copies that always classify alike; a face counts as a
 /// natural neighbour when it is wider than the band, `area > eps * longest edge`, a property of the
 /// face alone, so both cells sharing it agree. Inconsistent labels (impossible for an exactly
-/// convex cell) make the cell rebuild with a wider band.
+/// convex cell) make the cell rebuild with a wider band. A cloud whose box extent lies outside
+/// [2^-64, 2^64] is built scaled by a power of two (exact), so squared distances never underflow
+/// or overflow and the construction terminates for every finite input (docs/voronoi.md).
 
 /// **Code.** This header is the public face. The internals live in `geometry/detail/`:
 /// convex_clip.hpp (vertex labels, clip outcome), convex_polygon.hpp and convex_polyhedron.hpp
@@ -56,7 +58,9 @@
 #include <Eigen/Core>
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -116,10 +120,69 @@ struct VoronoiDiagram {
 
 namespace detail {
 
+/// The exponent e of the power of two 2^e that brings the largest box extent `extent` into [1, 2),
+/// or 0 when the cloud's scale is safe as it is. The cell loop works with squared distances: below
+/// an extent of about 1e-150 they underflow (the neighbour search stops growing: it looped forever)
+/// and above about 1e150 they overflow. Within [2^-64, 2^64] every squared distance the loop forms
+/// (down to coincidence_tolerance^2 times the diagonal^2) is a normal number, so nothing is scaled
+/// and the result is that of the input's own coordinates. A power of two scales exactly: every
+/// operation of the scaled problem is the scaled operation, so the cells are those of the cloud at
+/// scale 1 to the last bit, only their volumes and h are multiplied back.
+inline int voronoi_scale_exponent(double extent) {
+  if (!(extent > 0.0) || !std::isfinite(extent)) return 0;  // an invalid box: check_voronoi_box says so
+  if (extent >= 0x1p-64 && extent <= 0x1p64) return 0;
+  return -std::ilogb(extent);
+}
+
+/// The largest extent of any of the boxes.
+template <int Dim, class BoxOf>
+double largest_extent(Index n, BoxOf box_of) {
+  double m = 0.0;
+  for (Index I = 0; I < n; ++I) m = std::max(m, box_of(I).extent().maxCoeff());
+  return m;
+}
+
+/// `b` times 2^e, exactly.
+template <int Dim>
+Box<Dim> scaled_box(const Box<Dim>& b, int e) {
+  Box<Dim> s;
+  for (int k = 0; k < Dim; ++k) {
+    s.lo[k] = std::ldexp(b.lo[k], e);
+    s.hi[k] = std::ldexp(b.hi[k], e);
+  }
+  return s;
+}
+
+/// The nodes of `tree` times 2^e, exactly.
+template <int Dim>
+KdTree<Dim> scaled_tree(const KdTree<Dim>& tree, int e) {
+  PointMatrix<Dim> P = tree.points();
+  for (Index j = 0; j < P.cols(); ++j)
+    for (int k = 0; k < Dim; ++k) P(k, j) = std::ldexp(P(k, j), e);
+  return KdTree<Dim>(std::move(P));
+}
+
+/// A diagram or cell of the cloud scaled by 2^e, brought back to the input's scale: h and the
+/// vertices times 2^-e, volumes times 2^-(Dim e) (0 or infinity when the true volume is not a
+/// representable number, e.g. 1e-600 for a cloud at scale 1e-200 in 3D).
+template <int Dim>
+void unscale(VoronoiDiagram<Dim>& d, int e) {
+  for (Index I = 0; I < d.size(); ++I) {
+    d.h[I] = std::ldexp(d.h[I], -e);
+    d.volume[I] = std::ldexp(d.volume[I], -Dim * e);
+  }
+  for (auto& vs : d.vertices)
+    for (auto& v : vs)
+      for (int k = 0; k < Dim; ++k) v[k] = std::ldexp(v[k], -e);
+}
+
 /// The whole diagram; `box_of(I)` gives node I's box. The input checks, then the sweep over the
 /// cells and the neighbour CSR (both in geometry/detail/); a failed cell is raised here.
+/// `unscale_exponent`: the cloud was scaled by 2^-unscale_exponent (see voronoi_scale_exponent); a
+/// failure's distances are reported at the input's scale.
 template <int Dim, class BoxOf>
-VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const VoronoiOptions& opt) {
+VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const VoronoiOptions& opt,
+                                 int unscale_exponent = 0) {
   const CellOptions cell_opt{opt.batch, opt.coincidence_tolerance};
   check_cell_options(cell_opt);
   const Index n = tree.size();
@@ -139,7 +202,7 @@ VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const Vo
         if (opt.neighbours) lists.add(t, I, cell);
         if (opt.keep_vertices) cell.vertices(out.vertices[static_cast<std::size_t>(I)], tree.point(I));
       });
-  if (failure) failure->raise();
+  if (failure) failure->rescaled(unscale_exponent).raise();
   if (opt.neighbours)
     out.one_sided_pairs = lists.to_csr(groups.order, out.neighbour_offsets, out.neighbour_ids);
   return out;
@@ -160,8 +223,18 @@ VoronoiDiagram<Dim> voronoi_impl(const KdTree<Dim>& tree, BoxOf box_of, const Vo
 ///         a cell cannot be built consistently (input degenerate at the tolerance scale)
 template <int Dim>
 VoronoiDiagram<Dim> voronoi(const KdTree<Dim>& tree, const Box<Dim>& box, const VoronoiOptions& opt = {}) {
-  return detail::voronoi_impl<Dim>(
-      tree, [&box](Index) -> const Box<Dim>& { return box; }, opt);
+  const int e = detail::voronoi_scale_exponent(box.extent().maxCoeff());
+  if (e == 0)
+    return detail::voronoi_impl<Dim>(
+        tree, [&box](Index) -> const Box<Dim>& { return box; }, opt);
+  detail::check_cell_options({opt.batch, opt.coincidence_tolerance});
+  for (Index I = 0; I < tree.size(); ++I) detail::check_voronoi_box(tree, I, box);
+  const KdTree<Dim> scaled = detail::scaled_tree(tree, e);
+  const Box<Dim> sbox = detail::scaled_box(box, e);
+  auto out = detail::voronoi_impl<Dim>(
+      scaled, [&sbox](Index) -> const Box<Dim>& { return sbox; }, opt, -e);
+  detail::unscale(out, e);
+  return out;
 }
 
 /// As above, but node I's cell starts from (and is clipped to) its own box `per_node_boxes[I]`,
@@ -173,10 +246,20 @@ VoronoiDiagram<Dim> voronoi(const KdTree<Dim>& tree, std::span<const Box<Dim>> p
                             const VoronoiOptions& opt = {}) {
   if (static_cast<Index>(per_node_boxes.size()) != tree.size())
     raise("voronoi: ", per_node_boxes.size(), " per-node boxes for ", tree.size(), " nodes");
-  return detail::voronoi_impl<Dim>(
-      tree,
-      [per_node_boxes](Index I) -> const Box<Dim>& { return per_node_boxes[static_cast<std::size_t>(I)]; },
-      opt);
+  const auto box_of = [per_node_boxes](Index I) -> const Box<Dim>& {
+    return per_node_boxes[static_cast<std::size_t>(I)];
+  };
+  const int e = detail::voronoi_scale_exponent(detail::largest_extent<Dim>(tree.size(), box_of));
+  if (e == 0) return detail::voronoi_impl<Dim>(tree, box_of, opt);
+  detail::check_cell_options({opt.batch, opt.coincidence_tolerance});
+  for (Index I = 0; I < tree.size(); ++I) detail::check_voronoi_box(tree, I, box_of(I));
+  const KdTree<Dim> scaled = detail::scaled_tree(tree, e);
+  std::vector<Box<Dim>> boxes(per_node_boxes.size());
+  for (std::size_t I = 0; I < boxes.size(); ++I) boxes[I] = detail::scaled_box(per_node_boxes[I], e);
+  auto out = detail::voronoi_impl<Dim>(
+      scaled, [&boxes](Index I) -> const Box<Dim>& { return boxes[static_cast<std::size_t>(I)]; }, opt, -e);
+  detail::unscale(out, e);
+  return out;
 }
 
 /// The Voronoi cell of one node, clipped to `box`, with its vertices (whatever
@@ -194,17 +277,25 @@ VoronoiCell<Dim> voronoi_cell(const KdTree<Dim>& tree, Index node, const Box<Dim
   const detail::CellOptions cell_opt{opt.batch, opt.coincidence_tolerance};
   detail::check_cell_options(cell_opt);
   detail::check_voronoi_box(tree, node, box);
-  detail::VoronoiCellBuilder<Dim> builder(tree, cell_opt);
-  if (const auto failure = builder.build(node, box)) failure->raise();
+  // As voronoi(): squared distances must neither underflow nor overflow (see voronoi_scale_exponent).
+  const int e = detail::voronoi_scale_exponent(box.extent().maxCoeff());
+  std::optional<KdTree<Dim>> scaled;
+  if (e != 0) scaled.emplace(detail::scaled_tree(tree, e));
+  const KdTree<Dim>& t = e != 0 ? *scaled : tree;
+  const Box<Dim> b = e != 0 ? detail::scaled_box(box, e) : box;
+  detail::VoronoiCellBuilder<Dim> builder(t, cell_opt);
+  if (auto failure = builder.build(node, b)) failure->rescaled(-e).raise();
   const auto& cell = builder.cell();
   VoronoiCell<Dim> c;
-  c.volume = cell.volume();
-  c.h = builder.h();
+  c.volume = std::ldexp(cell.volume(), -Dim * e);
+  c.h = std::ldexp(builder.h(), -e);
   if (opt.neighbours) {
     cell.neighbours(c.neighbours);
     std::sort(c.neighbours.begin(), c.neighbours.end());
   }
-  cell.vertices(c.vertices, tree.point(node));
+  cell.vertices(c.vertices, t.point(node));
+  for (auto& v : c.vertices)
+    for (int k = 0; k < Dim; ++k) v[k] = std::ldexp(v[k], -e);
   return c;
 }
 

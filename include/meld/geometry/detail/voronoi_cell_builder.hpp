@@ -59,6 +59,17 @@ struct CellFailure {
   double distance = 0.0;  ///< kCoincident: the distance between the two
   double tolerance = 0.0;
 
+  /// The same failure with its distances times 2^e (a cloud that was scaled to be built; the
+  /// relative tolerance of kInconsistent does not change).
+  CellFailure rescaled(int e) const {
+    CellFailure f = *this;
+    if (kind == kCoincident) {
+      f.distance = std::ldexp(distance, e);
+      f.tolerance = std::ldexp(tolerance, e);
+    }
+    return f;
+  }
+
   /// Throws the meld::Error that names the node(s).
   [[noreturn]] void raise() const {
     if (kind == kCoincident)
