@@ -115,3 +115,46 @@ TEST_CASE("read_csv_columns: errors name the file, the line and the column") {
   CHECK_THROWS_WITH_AS(meld::io::read_csv_columns("/nonexistent/reaction.csv", names),
                        doctest::Contains("cannot open"), meld::Error);
 }
+
+TEST_CASE("read_csv: a byte-order mark is dropped, a first row with a typo is an error, not a header") {
+  // A spreadsheet's UTF-8 export: BOM, then data. The first row used to become a header.
+  const auto bom = write_temp("bom.csv",
+                              "\xEF\xBB\xBF"
+                              "0.5,0.25\n1,2\n3,4\n");
+  const auto t = meld::io::read_csv(bom, 2, 3);
+  CHECK(t.header.empty());
+  REQUIRE(t.values.rows() == 3);
+  CHECK(t.values(0, 0) == 0.5);
+  CHECK(t.values(0, 1) == 0.25);
+  CHECK(t.lines == std::vector<int>{1, 2, 3});
+  // A BOM before a header: the header's first name is clean.
+  const auto bom_header = write_temp("bom_header.csv",
+                                     "\xEF\xBB\xBF"
+                                     "x,y\n1,2\n");
+  const auto h = meld::io::read_csv(bom_header, 2, 3);
+  CHECK(h.header == std::vector<std::string>{"x", "y"});
+  CHECK(h.values.rows() == 1);
+  // A first data row with a typo names its line and field instead of vanishing as a header.
+  const auto typo = write_temp("typo.csv", "0.5,0.2x,0.1\n1,2,3\n4,5,6\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(typo, 2, 3), doctest::Contains("typo.csv:1: field 2 ('0.2x')"),
+                       meld::Error);
+  // After comments and blank lines too.
+  const auto typo2 = write_temp("typo2.csv", "# nodes\n\n1,2,x3\n4,5,6\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(typo2, 2, 3), doctest::Contains("typo2.csv:3: field 3 ('x3')"),
+                       meld::Error);
+  // A header must name as many columns as the rows hold.
+  const auto short_header = write_temp("short_header.csv", "x,y\n1,2,3\n");
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(short_header, 2, 3),
+                       doctest::Contains("short_header.csv:2: 3 numbers, but the header on line 1 names 2"),
+                       meld::Error);
+}
+
+TEST_CASE("read_csv_columns: a byte-order mark before the header is dropped") {
+  const auto p = write_temp("bom_columns.csv",
+                            "\xEF\xBB\xBF"
+                            "step,u\n1,0.5\n");
+  const auto t = meld::io::read_csv_columns(p, {"step", "u"});
+  REQUIRE(t.values.rows() == 1);
+  CHECK(t.values(0, 0) == 1.0);
+  CHECK(t.values(0, 1) == 0.5);
+}

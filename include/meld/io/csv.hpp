@@ -2,7 +2,10 @@
 /// @file
 /// Reading numeric CSV tables: whole tables (node and point files) and named columns of a table with
 /// a header (the examples' reaction.csv). Blank lines and lines starting with '#' are skipped; a
-/// first line that is not numeric is taken as a header. Every error names the file and the line.
+/// UTF-8 byte-order mark at the start of the file is dropped. In read_csv a first line is a header
+/// only when none of its fields is a number (so a first data row with a typo is an error, not a
+/// header that swallows a node), and it must name as many columns as the rows hold; any other line
+/// that does not parse is an error. Every error names the file and the line.
 
 #include <meld/core/error.hpp>
 
@@ -46,6 +49,11 @@ inline std::vector<std::string_view> split(std::string_view line, char sep = ','
   return out;
 }
 
+/// Drops a UTF-8 byte-order mark (EF BB BF) from the start of `line` (the file's first line).
+inline void strip_bom(std::string& line) {
+  if (line.size() >= 3 && line.compare(0, 3, "\xEF\xBB\xBF") == 0) line.erase(0, 3);
+}
+
 inline bool parse_double(std::string_view s, double& v) {
   if (s.empty()) return false;
   if (s.front() == '+') s.remove_prefix(1);
@@ -66,25 +74,28 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
   int cols = -1, line_no = 0;
   std::string line;
   bool first_content = true;
+  int header_line = 0;
   while (std::getline(in, line)) {
-    ++line_no;
+    if (++line_no == 1) detail::strip_bom(line);
     const auto s = detail::trim(line);
     if (s.empty() || s.front() == '#') continue;
     const auto fields = detail::split(s);
     std::vector<double> row(fields.size());
-    bool numeric = true;
-    for (std::size_t k = 0; k < fields.size(); ++k)
-      numeric = numeric && detail::parse_double(fields[k], row[k]);
-    if (!numeric) {
-      if (first_content) {
+    std::size_t n_numbers = 0;
+    for (std::size_t k = 0; k < fields.size(); ++k) n_numbers += detail::parse_double(fields[k], row[k]);
+    if (n_numbers != fields.size()) {
+      // A header names columns: none of its fields is a number. A first line with some numbers
+      // is a data row with a typo, and reading it as a header would drop a node without a word.
+      if (first_content && n_numbers == 0) {
         for (auto f : fields) t.header.emplace_back(f);
+        header_line = line_no;
         first_content = false;
         continue;
       }
       std::size_t bad = 0;
       while (bad < fields.size() && detail::parse_double(fields[bad], row[bad])) ++bad;
       raise(file.string(), ":", line_no, ": field ", bad + 1, " ('", std::string(fields[bad]),
-            "') is not a number");
+            "') is not a number", first_content ? " (a header line has no numbers at all)" : "");
     }
     first_content = false;
     const int n = static_cast<int>(row.size());
@@ -95,6 +106,9 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
         raise(file.string(), ":", line_no, ": expected ", want, " numbers per row, found ", n);
       }
       cols = n;
+      if (!t.header.empty() && static_cast<int>(t.header.size()) != cols)
+        raise(file.string(), ":", line_no, ": ", cols, " numbers, but the header on line ", header_line,
+              " names ", t.header.size(), " columns");
     } else if (n != cols) {
       raise(file.string(), ":", line_no, ": expected ", cols, " numbers as on the first row, found ", n);
     }
@@ -124,6 +138,7 @@ inline CsvTable read_csv_columns(const std::filesystem::path& file, const std::v
   std::vector<double> data;
   std::string line;
   for (int line_no = 1; std::getline(in, line); ++line_no) {
+    if (line_no == 1) detail::strip_bom(line);
     const auto s = detail::trim(line);
     if (s.empty() || s.front() == '#') continue;
     const auto fields = detail::split(s);
