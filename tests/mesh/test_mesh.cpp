@@ -6,10 +6,13 @@
 
 #include <doctest/doctest.h>
 
+#include <Eigen/Geometry>
+
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <random>
 #include <set>
 
 namespace {
@@ -245,4 +248,80 @@ TEST_CASE("Gmsh reader: malformed files raise meld::Error with the file line") {
   fails_with("face.msh", replaced("20 1 4 10 7", "20 1 5 11 7"), "is not a face of any hexahedron");
   fails_with("notgmsh.msh", "hello world\n", "notgmsh.msh:1: expected a section");
   CHECK_THROWS_WITH_AS(meld::read_gmsh<3>("/nonexistent.msh"), doctest::Contains("cannot open"), meld::Error);
+}
+
+TEST_CASE("mesh validation rejects overlapping cells with distinct nodes, naming both") {
+  SUBCASE("3D: an extra hex8 over two cells of a grid") {
+    auto m = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(3, 2, 1), {3, 2, 1});
+    m.cell_ids.resize(static_cast<std::size_t>(m.num_cells()));
+    for (meld::Index e = 0; e < m.num_cells(); ++e) m.cell_ids[static_cast<std::size_t>(e)] = 100 + e;
+    REQUIRE_NOTHROW(m.validate());
+    // A unit cube shifted by half a cell in x: its own eight nodes, inside cells 100 and 101.
+    const meld::Index first = m.num_nodes();
+    m.nodes.conservativeResize(3, first + 8);
+    for (int a = 0; a < 8; ++a) {
+      const auto xi = meld::reference_point<meld::Hex8>(a);
+      m.nodes.col(first + a) = meld::Vec<3>(1.0 + 0.5 * xi[0], 0.5 + 0.5 * xi[1], 0.5 + 0.5 * xi[2]);
+    }
+    meld::CornerNodes<meld::Hex8> c;
+    for (int a = 0; a < 8; ++a) c[static_cast<std::size_t>(a)] = first + a;
+    m.cells.push_back(c);
+    m.cell_ids.push_back(7);
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("elements 100 and 7 overlap"), meld::Error);
+  }
+  SUBCASE("3D: a sliver overlap between two unconnected cells, and a touching one that is fine") {
+    meld::Mesh<3> m;
+    m.nodes.resize(3, 16);
+    for (int a = 0; a < 8; ++a) {
+      const auto xi = meld::reference_point<meld::Hex8>(a);
+      const meld::Vec<3> p(0.5 * (xi[0] + 1), 0.5 * (xi[1] + 1), 0.5 * (xi[2] + 1));
+      m.nodes.col(a) = p;
+      m.nodes.col(8 + a) = p + meld::Vec<3>(0.999, 0.3, 0.2);  // overlaps by 1e-3 in x
+    }
+    m.cells = {{0, 1, 2, 3, 4, 5, 6, 7}, {8, 9, 10, 11, 12, 13, 14, 15}};
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("elements 0 and 1 overlap"), meld::Error);
+    for (int a = 0; a < 8; ++a) m.nodes(0, 8 + a) += 0.001;  // now they touch along x = 1
+    CHECK_NOTHROW(m.validate());
+  }
+  SUBCASE("3D: a cell turned 45 degrees about z, overlapping at a corner or clear of the other") {
+    const Eigen::Matrix3d R =
+        Eigen::AngleAxisd(std::numbers::pi / 4, meld::Vec<3>::UnitZ()).toRotationMatrix();
+    for (const double shift : {1.2, 2.5}) {
+      CAPTURE(shift);
+      meld::Mesh<3> m;
+      m.nodes.resize(3, 16);
+      for (int a = 0; a < 8; ++a) {
+        const auto xi = meld::reference_point<meld::Hex8>(a);
+        const meld::Vec<3> p(xi[0], xi[1], xi[2]);
+        m.nodes.col(a) = p;
+        m.nodes.col(8 + a) = R * p + meld::Vec<3>(shift, 0.0, 0.3);
+      }
+      m.cells = {{0, 1, 2, 3, 4, 5, 6, 7}, {8, 9, 10, 11, 12, 13, 14, 15}};
+      if (shift < 2.0)
+        CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("elements 0 and 1 overlap"), meld::Error);
+      else
+        CHECK_NOTHROW(m.validate());
+    }
+  }
+  SUBCASE("2D: an extra quad4 across an edge of a grid, cell ids from a file") {
+    auto m = meld::box_mesh<2>(meld::Vec<2>(0, 0), meld::Vec<2>(2, 2), {2, 2});
+    m.cell_ids = {10, 11, 12, 13};
+    const meld::Index first = m.num_nodes();
+    m.nodes.conservativeResize(2, first + 4);
+    m.nodes.col(first + 0) = meld::Vec<2>(0.5, 0.6);
+    m.nodes.col(first + 1) = meld::Vec<2>(1.5, 0.6);
+    m.nodes.col(first + 2) = meld::Vec<2>(1.5, 1.4);
+    m.nodes.col(first + 3) = meld::Vec<2>(0.5, 1.4);
+    m.cells.push_back({first, first + 1, first + 2, first + 3});
+    m.cell_ids.push_back(20);
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("elements 10 and 20 overlap"), meld::Error);
+  }
+  SUBCASE("a jittered grid (warped hex faces) is not reported") {
+    auto m = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(1, 1, 1), {5, 5, 5});
+    std::mt19937 rng(3);
+    std::uniform_real_distribution<double> u(-0.04, 0.04);
+    for (meld::Index i = 0; i < m.num_nodes(); ++i)
+      for (int k = 0; k < 3; ++k) m.nodes(k, i) += u(rng);
+    CHECK_NOTHROW(m.validate());
+  }
 }

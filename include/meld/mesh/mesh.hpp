@@ -8,6 +8,7 @@
 #include <meld/fe/cells/default_cell.hpp>
 #include <meld/fe/reference_cell.hpp>
 #include <meld/geometry/kdtree.hpp>
+#include <meld/mesh/detail/cell_overlap.hpp>
 #include <meld/mesh/reference_cell.hpp>
 
 #include <Eigen/LU>
@@ -103,8 +104,9 @@ struct Mesh {
   /// Check the mesh; raises meld::Error naming the first problem found:
   /// dangling node ids, repeated corners (degenerate cell), duplicated cells (same corner set),
   /// inverted or degenerate cells (the Jacobian determinant at a corner or the centre is not
-  /// positive, relative to the cell's size), coincident nodes, non-finite coordinates, face and
-  /// node sets that refer to missing cells or nodes.
+  /// positive, relative to the cell's size), coincident nodes, overlapping cells (interiors that
+  /// intersect, distinct nodes or not: detail::find_overlapping_cells), non-finite coordinates,
+  /// face and node sets that refer to missing cells or nodes.
   void validate(double coincidence_tolerance = 1e-10) const;
 
  private:
@@ -197,6 +199,10 @@ void Mesh<Dim, Cell>::validate(double coincidence_tolerance) const {
                 nodes.col(i).transpose());
     }
   }
+  // Overlapping cells: with distinct nodes neither the duplicate nor the coincidence check sees them.
+  if (const auto pair = detail::find_overlapping_cells<Dim, Cell>(nodes, cells))
+    raise("elements ", cell_id(pair->first), " and ", cell_id(pair->second),
+          " overlap: their interiors intersect (a mesh must fill its domain once)");
   for (const auto& [name, set] : node_sets)
     for (Index i : set)
       if (i < 0 || i >= n)
