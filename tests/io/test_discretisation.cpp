@@ -5,9 +5,12 @@
 
 #include <doctest/doctest.h>
 
+#include <array>
 #include <filesystem>
 #include <fstream>
 #include <string>
+#include <type_traits>
+#include <vector>
 
 namespace {
 
@@ -94,4 +97,49 @@ TEST_CASE("discretisation: a hand-written 2D file reads, and errors name the fil
                        doctest::Contains("inverted.disc: element 7 is inverted"), meld::Error);
   CHECK_THROWS_WITH_AS(read_discretisation<2>(temp_path("missing.disc")),
                        doctest::Contains("cannot open discretisation file"), meld::Error);
+}
+
+TEST_CASE_TEMPLATE("discretisation: refined EFG cells relabelled FE are rejected, naming the elements", T,
+                   std::integral_constant<int, 2>, std::integral_constant<int, 3>) {
+  // Issue 17: such a file ran to the end with 2.5 times the correct reaction. The centre cell of a
+  // 3 x 3 grid is refined; the closure converts its eight neighbours, each of which has a new
+  // node on an edge or face (in 2D only the four edge neighbours). Relabelling all of them FE
+  // leaves those with hanging nodes.
+  constexpr int Dim = T::value;
+  std::array<int, Dim> div;
+  div.fill(3);
+  if constexpr (Dim == 3) div[2] = 1;
+  meld::Discretisation<Dim> d;
+  d.mesh = meld::box_mesh<Dim>(meld::Vec<Dim>::Zero(), meld::Vec<Dim>::Ones(), div);
+  d.mesh.cell_ids.resize(d.mesh.cells.size());
+  for (std::size_t e = 0; e < d.mesh.cells.size(); ++e)
+    d.mesh.cell_ids[e] = 100 + static_cast<meld::Index>(e);
+  d.is_efg.assign(d.mesh.cells.size(), 0);
+  d.level.assign(d.mesh.cells.size(), 0);
+  d.is_efg[4] = 1;
+  const std::vector<meld::Index> marked{4};
+  const auto rep = meld::refine_cells(d.mesh, d.is_efg, d.level, marked);
+  REQUIRE(rep.cells_refined == 1);
+  REQUIRE(rep.cells_converted == (Dim == 3 ? 8 : 4));
+  const std::string all = Dim == 3 ? "100, 101, 102, 103, 105, 106, 107, 108" : "101, 103, 105, 107";
+  const std::string rest = Dim == 3 ? "100, 102, 103, 105, 106, 107, 108" : "103, 105, 107";
+  const auto good = temp_path("refined.disc");
+  meld::io::write_discretisation<Dim>(good, d);
+  CHECK_NOTHROW(meld::io::read_discretisation<Dim>(good));  // as refine_cells left it: valid
+
+  std::fill(d.is_efg.begin(), d.is_efg.end(), char(0));  // every cell FE: the refined ones too
+  const auto bad = temp_path("relabelled.disc");
+  meld::io::write_discretisation<Dim>(bad, d);
+  CHECK_THROWS_WITH_AS(
+      meld::io::read_discretisation<Dim>(bad),
+      doctest::Contains(("relabelled.disc: FE elements " + all + " have hanging nodes").c_str()),
+      meld::Error);
+  // One of them EFG again: the message names the others.
+  d.is_efg[1] = 1;
+  meld::io::write_discretisation<Dim>(bad, d);
+  CHECK_THROWS_WITH_AS(meld::io::read_discretisation<Dim>(bad),
+                       doctest::Contains(("FE elements " + rest + " have").c_str()), meld::Error);
+  // The check itself, as the solver's gate (validated_layout) calls it for a discretisation built in code.
+  CHECK_THROWS_WITH_AS(meld::check_no_hanging_nodes(d, "here: "),
+                       doctest::Contains(("here: FE elements " + rest).c_str()), meld::Error);
 }

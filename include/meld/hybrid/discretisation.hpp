@@ -52,14 +52,15 @@ Discretisation<Dim> all_fe_discretisation(Mesh<Dim> mesh) {
   return {std::move(mesh), std::vector<char>(nc, 0), std::vector<int>(nc, 0)};
 }
 
-/// `d` once checked: its mesh valid (Mesh::validate), one zone flag and one level per cell.
-/// Raises meld::Error otherwise.
+/// `d` once checked: its mesh valid (Mesh::validate), one zone flag and one level per cell, and
+/// no FE element with a hanging node (check_no_hanging_nodes). Raises meld::Error otherwise.
 template <int Dim>
 Discretisation<Dim> validated_layout(Discretisation<Dim> d) {
   d.mesh.validate();
   const auto nc = static_cast<std::size_t>(d.mesh.num_cells());
   if (d.is_efg.size() != nc || d.level.size() != nc)
     raise("HybridSolver: the discretisation needs one zone flag and one level per cell");
+  check_no_hanging_nodes(d, "HybridSolver: ");
   return d;
 }
 

@@ -19,6 +19,7 @@
 /// name: the reader is told it (`read_discretisation<Dim, Cell>`). Coordinates are written with 17
 /// significant digits, so a round trip is exact.
 
+#include <meld/adapt/refinement.hpp>
 #include <meld/core/error.hpp>
 #include <meld/io/atomic_file.hpp>
 #include <meld/mesh/mesh.hpp>
@@ -38,6 +39,29 @@ struct Discretisation {
   std::vector<char> is_efg;
   std::vector<int> level;
 };
+
+/// Raises meld::Error when an FE element of `d` has a hanging node: a node of the mesh strictly
+/// inside one of its edges or faces (meld::elements_with_hanging_nodes). The FE field is not
+/// continuous there, and a solver would run on and give a wrong answer (issue 17: refined EFG cells
+/// relabelled FE gave 2.5 times the reaction). `where` prefixes the message. A cell type that is
+/// not a TensorProductCell has no refinement, and so no check.
+template <int Dim, ReferenceCell Cell>
+void check_no_hanging_nodes(const Discretisation<Dim, Cell>& d, const std::string& where) {
+  if constexpr (TensorProductCell<Cell>) {
+    if (d.is_efg.size() != static_cast<std::size_t>(d.mesh.num_cells()))
+      return;  // the caller's size check says so
+    const std::vector<Index> bad = elements_with_hanging_nodes(d.mesh, d.is_efg);
+    if (bad.empty()) return;
+    std::string ids;
+    const std::size_t shown = std::min<std::size_t>(bad.size(), 20);
+    for (std::size_t i = 0; i < shown; ++i) ids += (i ? ", " : "") + std::to_string(d.mesh.cell_id(bad[i]));
+    if (shown < bad.size()) ids += meld::detail::cat(" and ", bad.size() - shown, " more");
+    raise(
+        where, bad.size() == 1 ? "FE element " : "FE elements ", ids, bad.size() == 1 ? " has" : " have",
+        " hanging nodes (a node of the mesh inside one of their edges or faces): the neighbours of a refined",
+        " EFG cell must be EFG cells (meld::refine_cells converts them)");
+  }
+}
 
 namespace io {
 
@@ -206,6 +230,7 @@ Discretisation<Dim, Cell> read_discretisation(const std::filesystem::path& path)
   } catch (const Error& e) {
     raise(path.string(), ": ", e.what());
   }
+  check_no_hanging_nodes(d, path.string() + ": ");
   return d;
 }
 
