@@ -26,6 +26,9 @@
 #if defined(MELD_HAVE_UMFPACK)
 #include <Eigen/UmfPackSupport>
 #endif
+#if defined(MELD_HAVE_PETSC)
+#include <meld/solve/petsc.hpp>
+#endif
 
 namespace {
 
@@ -74,6 +77,18 @@ struct UmfpackTwoThreads : meld::Umfpack {
 };
 #endif
 
+#if defined(MELD_HAVE_PETSC)
+/// meld::Petsc with its defaults (MUMPS LU), PETSc initialised on first use.
+struct PetscMumps : meld::Petsc {
+  PetscMumps() : meld::Petsc(session()) {}
+  static const meld::PetscParams& session() {
+    static const meld::PetscSession petsc;
+    static const meld::PetscParams p{};
+    return p;
+  }
+};
+#endif
+
 enum class Phase { iteration, analyze };
 
 template <class Solver>
@@ -90,12 +105,20 @@ void BM_Scale(benchmark::State& st, meld::PlateWithHoleDivisions d, Phase phase)
     st.SkipWithError("the solve failed");
     return;
   }
+  // New values on the same pattern (and the same storage, so the analysis is kept) for every
+  // factorisation, as in a Newton iteration: a backend may skip the work for unchanged values
+  // (PETSc does when the matrix's state has not changed).
+  Eigen::SparseMatrix<double> K = sys.K;
+  bool scaled = false;
   for (auto _ : st) {
     meld::SolverStatus r = meld::SolverStatus::ok;
     if (phase == Phase::analyze) {
-      r = s.analyze(sys.K);
+      r = s.analyze(K);
     } else {
-      r = s.factorize(sys.K);
+      const double f = scaled ? 1.0 / 1.25 : 1.25;
+      for (Eigen::Index k = 0; k < K.nonZeros(); ++k) K.valuePtr()[k] *= f;
+      scaled = !scaled;
+      r = s.factorize(K);
       if (r == meld::SolverStatus::ok) r = s.solve(sys.b, x);
     }
     if (r != meld::SolverStatus::ok) {
@@ -106,7 +129,7 @@ void BM_Scale(benchmark::State& st, meld::PlateWithHoleDivisions d, Phase phase)
   }
   st.counters["equations"] = static_cast<double>(sys.K.rows());
   st.counters["nnz"] = static_cast<double>(sys.K.nonZeros());
-  if (phase == Phase::iteration) st.counters["rel_residual"] = (sys.K * x - sys.b).norm() / sys.b.norm();
+  if (phase == Phase::iteration) st.counters["rel_residual"] = (K * x - sys.b).norm() / sys.b.norm();
 #if defined(MELD_HAVE_UMFPACK)
   if constexpr (std::is_base_of_v<meld::Umfpack, Solver>) {
     if (phase == Phase::iteration) {
@@ -139,6 +162,9 @@ void register_solver(const std::string& label, meld::PlateWithHoleDivisions d, c
     register_solver<UmfpackTwoThreads>("umfpack_2", d, size);
     register_solver<UmfpackAmd>("umfpack_amd", d, size);
     register_solver<UmfpackLegacy>("umfpack_legacy", d, size);
+#endif
+#if defined(MELD_HAVE_PETSC)
+    register_solver<PetscMumps>("mumps", d, size);
 #endif
     if (d.in_plane == 3) register_solver<meld::SparseLU>("lu", d, size);
   }
