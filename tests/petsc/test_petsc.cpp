@@ -375,7 +375,7 @@ TEST_CASE("a failed PETSc solve returns its status and, through StaticSolver, ta
   }
 }
 
-TEST_CASE("copies carry the Params and no factorisation; moves carry everything") {
+TEST_CASE("copies carry the Params and no factorisation, moves carry everything") {
   using M = meld::PetscParams::Method;
   const Tangent& t = fbar_tangent();
   meld::Petsc s({.method = M::gamg, .options = "-ksp_gmres_restart 40"});
