@@ -356,6 +356,7 @@ TEST_CASE("a failed PETSc solve returns its status and, through StaticSolver, ta
     }
     MESSAGE(what);
     CHECK(contains(what, "linear solver 'petsc': out_of_memory"));
+    CHECK(contains(what, "INFOG(1) = -19"));
     CHECK(contains(what, "a smaller step cannot help"));
   }
 
@@ -370,6 +371,7 @@ TEST_CASE("a failed PETSc solve returns its status and, through StaticSolver, ta
     MESSAGE(what);
     CHECK(contains(what, "no convergence after 2 cut-backs"));
     CHECK(contains(what, "linear solver 'petsc': not_converged"));
+    CHECK(contains(what, "DIVERGED_ITS"));  // PETSc's reason reaches the message
     CHECK(contains(plate.solver->linear_solver().last_reason(), "DIVERGED_ITS"));
     CHECK(plate.solver->load_factor() == 0.0);
   }

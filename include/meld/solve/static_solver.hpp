@@ -336,6 +336,9 @@ class StaticSolver {
         r.failure =
             detail::cat("linear solver '", Solver::name, "': ", describe(st), " (", dofs_.num_equations(),
                         " equations, ", assembler_->matrix().nonZeros(), " non-zeros)");
+        // A backend that can say more (PETSc: its KSPConvergedReason, MUMPS's INFOG(1)) says it.
+        if constexpr (requires { solver_.last_reason(); })
+          if (!solver_.last_reason().empty()) r.failure += detail::cat(": ", solver_.last_reason());
         r.cut_back_may_help = cut_back_may_help(st);
         return r;
       }
