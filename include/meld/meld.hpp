@@ -19,8 +19,8 @@
 #include <meld/assemble/dof_map.hpp>
 #include <meld/assemble/point_table.hpp>
 #include <meld/core/concepts.hpp>
-#include <meld/core/dof_layout.hpp>
 #include <meld/core/config.hpp>
+#include <meld/core/dof_layout.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/material_response.hpp>
 #include <meld/core/memory.hpp>
