@@ -21,15 +21,20 @@ namespace {
 // end of the first load step: the plastic zone at the hole is contained, so the tangent is
 // symmetric positive definite. (A uniform plastic stretch would not do: with perfect plasticity its
 // tangent has a negative eigenvalue, the necking mode.)
+// The example's boundary conditions of the plate (DESIGN.md 10.1).
+std::vector<meld::Dirichlet<3>> plate_conditions(const meld::Mesh<3>& m) {
+  return {meld::Dirichlet<3>::fixed("symmetry_x", m.node_set("symmetry_x"), 0),
+          meld::Dirichlet<3>::fixed("symmetry_y", m.node_set("symmetry_y"), 1),
+          meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
+          meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, 0.15)};
+}
+
 Eigen::SparseMatrix<double> plate_tangent() {
   meld_test::FeModel<3, meld::J2FiniteStrain, meld::SimplicialLDLT> plate(meld::plate_with_hole_mesh(0),
                                                                           false);
   const auto& m = plate.mesh;
-  auto& solver = plate.build({meld::Dirichlet<3>::fixed("symmetry_x", m.node_set("symmetry_x"), 0),
-                              meld::Dirichlet<3>::fixed("symmetry_y", m.node_set("symmetry_y"), 1),
-                              meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
-                              meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, 0.15)},
-                             meld::J2FiniteStrain({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3}));
+  auto& solver =
+      plate.build(plate_conditions(m), meld::J2FiniteStrain({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3}));
   const auto rep = solver.advance(1.0 / 15, 1);
   REQUIRE(rep.last.converged);
   REQUIRE(rep.last.plastic_points.back() > 0);
@@ -366,11 +371,8 @@ TEST_CASE("UMFPACK (64-bit): every ordering solves, METIS is kept only when chea
 TEST_CASE("a linear solver out of memory stops the load step with an error, not with cut-backs") {
   meld_test::FeModel<3, meld::J2FiniteStrain, meld::Umfpack> plate(meld::plate_with_hole_mesh(0), true);
   const auto& m = plate.mesh;
-  auto& solver = plate.build({meld::Dirichlet<3>::fixed("symmetry_x", m.node_set("symmetry_x"), 0),
-                              meld::Dirichlet<3>::fixed("symmetry_y", m.node_set("symmetry_y"), 1),
-                              meld::Dirichlet<3>::fixed("symmetry_z", m.node_set("symmetry_z"), 2),
-                              meld::Dirichlet<3>::linear("load", m.node_set("load"), 1, 0.15)},
-                             meld::J2FiniteStrain({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3}));
+  auto& solver =
+      plate.build(plate_conditions(m), meld::J2FiniteStrain({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3}));
   REQUIRE(solver.advance(1.0 / 15, 1).last.converged);
   const Eigen::VectorXd u1 = solver.displacement();
   std::string message;
