@@ -1,6 +1,7 @@
 // Linear patch tests of the EFG zone and the FE-EFG coupling: an affine displacement imposed on the
 // boundary nodes is reproduced at every node to round-off (variationally consistent integration).
 
+#include <meld/adapt/refinement.hpp>
 #include <meld/approx/maxent.hpp>
 #include <meld/approx/mls.hpp>
 #include <meld/hybrid_solver.hpp>
@@ -108,6 +109,46 @@ TEST_CASE_TEMPLATE("EFG patch tests with max-ent: all-EFG and coupled, planar an
     CHECK(e_planar < 1e-10);
     CHECK(e_stair < 1e-10);
   }
+}
+
+TEST_CASE("VCI on a refined mapped mesh: faces against finer cells are interior") {
+  // The plate's mapped mesh (curved, so its coordinates are not exact in binary), all EFG, with the
+  // ligament's cells refined once: coarse cell faces lie against four finer faces each. VCI must
+  // treat them as interior faces. It once took some of them for the zone's boundary and added their
+  // boundary integrals: the correction then spoilt the refined zone (1 % too soft elastically, a
+  // plastic limit load 3 % low). (No patch test here: the hole is concave, so max-ent has no weak
+  // Kronecker delta on it and nodal values prescribed there are not the field's.)
+  meld::Discretisation<3> d;
+  d.mesh = meld::plate_with_hole_mesh(0);
+  d.is_efg.assign(static_cast<std::size_t>(d.mesh.num_cells()), 1);
+  d.level.assign(static_cast<std::size_t>(d.mesh.num_cells()), 0);
+  std::vector<meld::Index> ligament;
+  for (meld::Index c = 0; c < d.mesh.num_cells(); ++c)
+    if (d.mesh.centroid(c)[0] > 0.5 && d.mesh.centroid(c)[1] < 0.6) ligament.push_back(c);
+  const auto rep = meld::refine_cells(d.mesh, d.is_efg, d.level, std::span<const meld::Index>(ligament));
+  REQUIRE(rep.cells_refined == static_cast<meld::Index>(ligament.size()));
+  REQUIRE(rep.cells_refined < 160);
+
+  // The corrected gradients of the partition of unity integrate to the closed boundary's normal
+  // integral, which is zero: sum_q w_q sum_a grad~N_a(x_q) = sum_faces int n dS = 0. A face counted
+  // as boundary that is not adds its area vector.
+  const meld::MaxEnt<3, meld::CubicSpline> family{};
+  meld::DiscretisationParams dp;
+  dp.efg_order = 2;
+  const meld::HybridDiscretisation<3, meld::MaxEnt<3, meld::CubicSpline>> hd(d, family, dp, {});
+  const auto& t = hd.points();
+  meld::Vec<3> total = meld::Vec<3>::Zero();
+  double scale = 0.0;
+  for (meld::Index q = 0; q < t.size(); ++q) {
+    const auto G = t.test_grads(q);
+    for (Eigen::Index a = 0; a < G.cols(); ++a) {
+      total += t.weight[static_cast<std::size_t>(q)] * G.col(a);
+      scale += t.weight[static_cast<std::size_t>(q)] * G.col(a).norm();
+    }
+  }
+  MESSAGE("refined plate, all EFG: |sum w grad~N| = " << total.norm()
+                                                      << " against sum w |grad~N| = " << scale);
+  CHECK(total.norm() < 1e-12 * scale);
 }
 
 TEST_CASE_TEMPLATE("EFG patch tests with MLS: coupled zones pass exactly, all-EFG only approximately", T,

@@ -377,16 +377,36 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
   ShapeValues<Dim> v;
   // After refinement, a face of an EFG cell may lie against the finer (or coarser) faces of its
   // neighbour instead of matching one: not a boundary, although no face matches it. A probe just
-  // outside its centre tells: it lands in another cell unless the face is on the zone's boundary.
+  // outside the face tells: it lands in another cell unless the face is on the zone's boundary.
+  // The probe is off the face's centre, at corner weights that no split of the face puts on an edge
+  // of a finer face. At the centre it would lie on the common edge of the finer cells against a
+  // split face, where a locator without tolerance can miss all of them. The coarse face was then
+  // integrated as a boundary of the zone, and the correction made the refined zone too soft.
   const CellLocator<Dim, Cell> locator(mesh);
   auto against_a_cell = [&](const CellFace& cf) {
     const auto fc = Cell::face_corners(cf.face);
-    const auto Xe = mesh.cell_coordinates(cf.cell);
-    Vec<Dim> centre = Vec<Dim>::Zero();
-    for (int a : fc) centre += Xe.col(a);
-    centre /= static_cast<double>(fc.size());
-    const Vec<Dim> inward = Xe.rowwise().mean() - centre;
-    const auto [other, xi] = locator.locate(centre - 1e-6 * inward, 0.0);
+    constexpr int nf = static_cast<int>(fc.size());
+    static_assert(nf == 2 || nf == 4, "against_a_cell: line or quadrilateral faces");
+    constexpr std::array<double, 4> weights =
+        nf == 4 ? std::array<double, 4>{0.31, 0.23, 0.19, 0.27} : std::array<double, 4>{0.37, 0.63, 0.0, 0.0};
+    Vec<Dim> xi = Vec<Dim>::Zero();
+    for (int a = 0; a < nf; ++a) {
+      const auto corner = Cell::corner(fc[static_cast<std::size_t>(a)]);
+      for (int k = 0; k < Dim; ++k)
+        xi[k] += weights[static_cast<std::size_t>(a)] * corner[static_cast<std::size_t>(k)];
+    }
+    const auto first = Cell::corner(fc[0]);
+    for (int k = 0; k < Dim; ++k) {  // the coordinate that is +-1 on the whole face: a step outwards
+      bool fixed = true;
+      for (int a = 1; a < nf; ++a)
+        fixed = fixed && Cell::corner(fc[static_cast<std::size_t>(a)])[static_cast<std::size_t>(k)] ==
+                             first[static_cast<std::size_t>(k)];
+      if (fixed) xi[k] = (1.0 + 1e-6) * first[static_cast<std::size_t>(k)];
+    }
+    Eigen::Matrix<double, Cell::num_corners, 1> N;
+    Eigen::Matrix<double, Dim, Cell::num_corners> dN;
+    Cell::shape(xi, N, dN);
+    const auto [other, xi_other] = locator.locate(mesh.cell_coordinates(cf.cell) * N, 0.0);
     return other >= 0 && other != cf.cell;
   };
   for (std::size_t i = 0; i < faces.size();) {
