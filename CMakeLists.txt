@@ -25,6 +25,7 @@ option(MELD_ENABLE_OPENMP "Use OpenMP where it is found" ON)
 option(MELD_ENABLE_CHOLMOD "Offer the CHOLMOD linear solver (SuiteSparse) where it is found" ON)
 option(MELD_ENABLE_UMFPACK "Offer the UMFPACK linear solver (SuiteSparse) where it is found" ON)
 option(MELD_ENABLE_PETSC "Offer the PETSc linear solver (MUMPS, GAMG, BoomerAMG; needs MPI) where it is found" ON)
+option(MELD_ENABLE_METIS "Partition the cells of distributed runs with METIS where it is found" ON)
 option(MELD_SANITIZE "Build tests/examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
 
 # --- dependencies -------------------------------------------------------------------------------
@@ -84,8 +85,20 @@ if(MELD_ENABLE_PETSC)
     list(APPEND MELD_BACKEND_TARGETS meld::petsc)
   endif()
 endif()
+# The METIS partitioner of distributed runs (cmake/meldFindMetis.cmake): meld::metis carries libmetis and
+# MELD_HAVE_METIS; without it meld::partition_cells bisects coordinates.
+include(meldFindMetis)
+set(MELD_WITH_METIS OFF)
+if(MELD_ENABLE_METIS)
+  list(APPEND MELD_OPTIONAL_COMPONENTS metis)
+  meld_add_metis_component()
+  if(TARGET meld::metis)
+    set(MELD_WITH_METIS ON)
+    list(APPEND MELD_BACKEND_TARGETS meld::metis)
+  endif()
+endif()
 message(STATUS "meld: OpenMP ${MELD_WITH_OPENMP}, CHOLMOD ${MELD_WITH_CHOLMOD}, UMFPACK ${MELD_WITH_UMFPACK}, "
-               "PETSc ${MELD_WITH_PETSC}")
+               "PETSc ${MELD_WITH_PETSC}, METIS ${MELD_WITH_METIS}")
 
 # --- private development target: warnings and sanitizers for our own binaries ----------------------
 add_library(meld_dev INTERFACE)
@@ -115,6 +128,7 @@ install(FILES
   cmake/meldFindNanoflann.cmake
   cmake/meldFindSuiteSparse.cmake
   cmake/meldFindPetsc.cmake
+  cmake/meldFindMetis.cmake
   DESTINATION ${CMAKE_INSTALL_DATADIR}/cmake/meld)
 
 # --- tests, examples, benchmarks ------------------------------------------------------------------

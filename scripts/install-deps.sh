@@ -8,9 +8,10 @@ set -euo pipefail
 # python3-vtk9: tests/io/test_vtu.cpp reads the written .vtu/.pvd back with VTK's own reader.
 # PETSc (petsc-dev: PETSc 3.18 with MUMPS and hypre, on Open MPI) is optional too (found through
 # pkg-config): --solver petsc, and the tests of meld::Petsc (tests/petsc/); openmpi-bin is the MPI
-# runtime (mpirun), pkg-config finds PETSc.
+# runtime (mpirun), pkg-config finds PETSc. libmetis-dev (METIS 5) partitions the cells of distributed
+# runs (optional: coordinate bisection without it; Debian's PETSc has no METIS of its own).
 packages=(cmake g++ make libeigen3-dev libnanoflann-dev doctest-dev libbenchmark-dev
-  libsuitesparse-dev libopenblas-openmp-dev python3-vtk9 petsc-dev openmpi-bin pkg-config)
+  libsuitesparse-dev libopenblas-openmp-dev python3-vtk9 petsc-dev openmpi-bin pkg-config libmetis-dev)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -27,7 +27,7 @@ function(meld_add_test_folder folder)
   doctest_discover_tests(${target} TEST_PREFIX "${folder}: " PROPERTIES LABELS ${folder})
 endfunction()
 
-foreach(folder core geometry approx mesh fe material assemble solve efg adapt hybrid io)
+foreach(folder core geometry approx mesh fe material assemble solve efg adapt parallel hybrid io)
   meld_add_test_folder(${folder})
 endforeach()
 
