@@ -3,11 +3,11 @@
 /// The policy contracts of meld, each written once as a C++20 concept: WeightFunction,
 /// ShapeFunctionFamily, ConstitutiveModel, LinearSolver, and the optional hooks
 /// SpatialHistoryTransfer (history transfer) and DofLayoutAware (a linear solver told the DOF
-/// layout). Each concept lists every member the library calls on a policy, so a policy that
-/// satisfies it compiles everywhere the library uses it. Small concepts are layered into the big
-/// ones (Policy, RadialKernel, ShapeEvaluation, MaterialHistory, StressUpdate,
-/// DeclaresTangentSymmetry).
-/// docs/concepts.md says in prose what every member must do.
+/// layout), and Collective (the processes that build one distributed discretisation). Each concept lists
+/// every member the library calls on a policy, so a policy that satisfies it compiles everywhere the library
+/// uses it. Small concepts are layered into the big ones (Policy, RadialKernel, ShapeEvaluation,
+/// MaterialHistory, StressUpdate, DeclaresTangentSymmetry). docs/concepts.md says in prose what every member
+/// must do.
 
 #include <meld/core/dof_layout.hpp>
 #include <meld/core/material_response.hpp>
@@ -19,9 +19,11 @@
 
 #include <array>
 #include <concepts>
+#include <span>
 #include <string_view>
 #include <type_traits>
 #include <utility>
+#include <vector>
 
 namespace meld {
 
@@ -228,6 +230,22 @@ concept LinearSolver = std::move_constructible<S> && Policy<S> &&
 template <class S>
 concept DofLayoutAware = LinearSolver<S> && requires(S s, const DofLayout& layout) {
   { s.set_dof_layout(layout) } -> std::same_as<void>;
+};
+
+/// The processes that build one discretisation together (the table builders' `comm`): every
+/// member is collective. `rank()`, `size()`; `sum(x)`, the element-wise sum of `x` over the
+/// processes, in place, the same on every process; `all_gather(v)`, every process's `v`
+/// concatenated in rank order (a member template over trivially copyable element types; checked
+/// here with `char`); `distributed`, false for the one-process model meld::SingleProcess, so code
+/// can skip what only several processes need. Models: SingleProcess (core/collective.hpp),
+/// MpiCollective (parallel/mpi_collective.hpp). docs/concepts.md#collective.
+template <class C>
+concept Collective = requires(const C& c, std::span<double> x, std::vector<char> v) {
+  { C::distributed } -> std::convertible_to<bool>;
+  { c.rank() } -> std::convertible_to<int>;
+  { c.size() } -> std::convertible_to<int>;
+  c.sum(x);
+  { c.all_gather(std::move(v)) } -> std::same_as<std::vector<char>>;
 };
 
 }  // namespace meld

@@ -7,6 +7,7 @@
 
 #include <meld/approx/support.hpp>
 #include <meld/assemble/point_table.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/fe/gauss.hpp>
@@ -21,9 +22,11 @@
 #include <Eigen/Geometry>
 
 #include <algorithm>
+#include <array>
 #include <cstdint>
 #include <limits>
 #include <span>
+#include <type_traits>
 #include <vector>
 
 #if defined(MELD_HAVE_OPENMP)
@@ -148,6 +151,46 @@ class EfgZone {
   SupportSearch<Dim> search_;
 };
 
+namespace detail {
+
+/// An integration point that could not be evaluated (trivially copyable: processes exchange them).
+template <int Dim>
+struct EfgPointFailure {
+  Index cell = -1, point = -1;
+  std::array<double, Dim> x{};
+  ShapeStatus status = ShapeStatus::converged;
+  int n = 0;
+  double detJ = 1.0;
+  Vec<Dim> position() const { return Eigen::Map<const Vec<Dim>>(x.data()); }
+};
+
+/// The failures of every process, `mine` the ones of this process (those with `cell >= 0`), in
+/// cell order: the order one process finds them in.
+template <int Dim, Collective Comm>
+std::vector<EfgPointFailure<Dim>> gathered_failures(const std::vector<EfgPointFailure<Dim>>& mine,
+                                                    const Comm& comm) {
+  static_assert(std::is_trivially_copyable_v<EfgPointFailure<Dim>>);
+  std::vector<EfgPointFailure<Dim>> own;
+  for (const auto& f : mine)
+    if (f.cell >= 0) own.push_back(f);
+  auto all = comm.all_gather(std::move(own));
+  if constexpr (Comm::distributed)
+    std::stable_sort(all.begin(), all.end(), [](const auto& a, const auto& b) { return a.cell < b.cell; });
+  return all;
+}
+
+/// The background cells of `zone` that `mine` selects (nullptr: all of them), in the zone's order.
+template <int Dim>
+std::vector<Index> selected_cells(const EfgZone<Dim>& zone, const std::vector<char>* mine) {
+  if (!mine) return zone.cells();
+  std::vector<Index> c;
+  for (Index e : zone.cells())
+    if ((*mine)[static_cast<std::size_t>(e)]) c.push_back(e);
+  return c;
+}
+
+}  // namespace detail
+
 /// Evaluate `family` at the Gauss points (`Cell::gauss(order)`, `order`^Dim points on quad4 / hex8)
 /// of every background cell of `zone` and
 /// append the points (reference weights, global node ids, N, grad N) to `table`, cell by cell in
@@ -157,11 +200,20 @@ class EfgZone {
 /// Two passes over the cells, both in parallel: the first places the Gauss points, finds with one
 /// kd-tree query per cell the nodes that can reach it and counts each point's support; the second,
 /// once the table has its final size, writes node ids, N and grad N straight into it.
-template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell>
+///
+/// Several processes (`comm`, collective): each one gives the cells it builds in `mine` (one flag
+/// per mesh cell; nullptr: all of the zone's), the zone being the same everywhere. The points that
+/// fail are exchanged, so every process widens the same supports, retries the same rounds, and
+/// raises the same error, that of the first failing cell: the radii stay those of one process
+/// building every cell.
+template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell, Collective Comm = SingleProcess>
 void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Family& family, int order,
-                    PointTable<Dim>& table, int widen_rounds = 8) {
+                    PointTable<Dim>& table, int widen_rounds = 8, const std::vector<char>* mine = nullptr,
+                    const Comm& comm = {}) {
   if (table.has_test_gradients()) raise("add_efg_points: the table already has corrected test gradients");
-  const auto& cells = zone.cells();
+  if (mine && static_cast<Index>(mine->size()) != mesh.num_cells())
+    raise("add_efg_points: ", mine->size(), " cell flags for ", mesh.num_cells(), " cells");
+  const std::vector<Index> cells = detail::selected_cells(zone, mine);
   const QuadratureRule<Dim> rule = Cell::gauss(order);
   const auto nq = static_cast<std::size_t>(rule.size());
   std::vector<ShapeVector<Cell>> Nr(nq);
@@ -176,21 +228,25 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
     std::vector<std::uint64_t> bits;
   };
   std::vector<Reach> reach(cells.size());
-  struct Failure {
-    Index cell = -1, point = -1;
-    Vec<Dim> x = Vec<Dim>::Zero();
-    ShapeStatus status = ShapeStatus::converged;
-    int n = 0;
-    double detJ = 1.0;
-  };
+  using Failure = detail::EfgPointFailure<Dim>;
   std::vector<Failure> failures(cells.size());
+  const auto failure = [](Index c, std::size_t q, const Vec<Dim>& x, ShapeStatus st, int n, double detJ) {
+    Failure f;
+    f.cell = c;
+    f.point = static_cast<Index>(q);
+    for (int d = 0; d < Dim; ++d) f.x[static_cast<std::size_t>(d)] = x[d];
+    f.status = st;
+    f.n = n;
+    f.detJ = detJ;
+    return f;
+  };
   const auto restore_and_raise = [&](const Failure& f) {
     table.resize(p0, e0);
     if (!(f.detJ > 0.0))
       raise("EFG cell ", mesh.cell_id(f.cell), " is inverted or degenerate: det J = ", f.detJ,
             " at Gauss point ", f.point);
-    raise("EFG cell ", mesh.cell_id(f.cell), ": integration point ", f.point, " at (", f.x.transpose(),
-          ") has shape-function status ", to_string(f.status), " with ", f.n,
+    raise("EFG cell ", mesh.cell_id(f.cell), ": integration point ", f.point, " at (",
+          f.position().transpose(), ") has shape-function status ", to_string(f.status), " with ", f.n,
           " support nodes (d_max = ", zone.dmax(), ")");
   };
   for (int round = 0;; ++round) {
@@ -215,8 +271,7 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
           const double detJ = J.determinant();
           const Vec<Dim> x = Xe * Nr[q];
           if (!(detJ > 0.0)) {
-            failures[static_cast<std::size_t>(k)] = {c,   static_cast<Index>(q), x, ShapeStatus::singular, 0,
-                                                     detJ};
+            failures[static_cast<std::size_t>(k)] = failure(c, q, x, ShapeStatus::singular, 0, detJ);
             break;
           }
           table.weight[p + q] = rule.weights[q] * detJ;
@@ -238,8 +293,8 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
           table.offset[p + q + 1] = zone.mask(table.X[p + q], cand, bits.data() + q * nw);
       }
     }
-    for (const auto& f : failures)
-      if (f.cell >= 0) restore_and_raise(f);
+    if (const auto all = detail::gathered_failures(failures, comm); !all.empty())
+      restore_and_raise(all.front());
     for (auto i = static_cast<std::size_t>(p0); i < static_cast<std::size_t>(p0 + n_points); ++i)
       table.offset[i + 1] += table.offset[i];
     table.resize(p0 + n_points, table.offset.back());
@@ -263,7 +318,7 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
           zone.gather(ids, bits.data() + q * nw, s);
           const auto st = family.evaluate(x, s.X(), s.d(), v);
           if (st != ShapeStatus::converged) {
-            failures[static_cast<std::size_t>(k)] = {c, static_cast<Index>(q), x, st, s.n, 1.0};
+            failures[static_cast<std::size_t>(k)] = failure(c, q, x, st, s.n, 1.0);
             break;
           }
           const Index off = table.offset[p + q];
@@ -275,18 +330,19 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
       }
     }
     // Points outside the hull of their support: widen the supports of their cells' corners and redo.
+    const auto all = detail::gathered_failures(failures, comm);
     bool retry = false;
     if (round < widen_rounds)
-      for (const auto& f : failures)
-        if (f.cell >= 0 && (f.status == ShapeStatus::outside_hull || f.status == ShapeStatus::too_few_nodes ||
-                            f.status == ShapeStatus::singular)) {
-          zone.widen_to_reach(mesh, f.cell, f.x);
+      for (const auto& f : all)
+        if (f.status == ShapeStatus::outside_hull || f.status == ShapeStatus::too_few_nodes ||
+            f.status == ShapeStatus::singular) {
+          zone.widen_to_reach(mesh, f.cell, f.position());
           retry = true;
         }
-    if (!retry) break;
+    if (retry) continue;
+    if (!all.empty()) restore_and_raise(all.front());
+    break;
   }
-  for (const auto& f : failures)
-    if (f.cell >= 0) restore_and_raise(f);
 }
 
 namespace detail {
@@ -361,13 +417,34 @@ FaceQuadrature<Face> face_quadrature(const Eigen::Matrix<double, Face::dim + 1, 
 /// A boundary point outside the convex hull of its support (a thin cell whose corners' supports do
 /// not reach across it) widens those supports (EfgZone::widen_to_reach); apply_vci then returns
 /// false without touching `table`, and the caller rebuilds the EFG points with the new supports.
-template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell>
+///
+/// Several processes (`comm`, collective): each one holds the points of the cells `mine` selects
+/// (one flag per mesh cell; nullptr: all) and integrates the boundary faces of those cells; the
+/// per-node sums `b_a`, `sum_q w_q grad N_a` and `sum_q w_q N_a` are summed over the processes, so
+/// every process corrects its points with the same `xi_a`. Widened supports are exchanged (every
+/// process applies all of them), and an evaluation that fails raises on every process. One
+/// process widens a support as soon as a point asks for it, so later points of the loop see the
+/// wider support; several processes see each other's only after the loop, so where VCI widens
+/// supports the radii may differ from a one-process build (still the same on every process).
+template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell, Collective Comm = SingleProcess>
 bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
-               const Family& family, int order, PointTable<Dim>& table, bool may_widen = true) {
+               const Family& family, int order, PointTable<Dim>& table, bool may_widen = true,
+               const std::vector<char>* mine = nullptr, const Comm& comm = {}) {
   static_assert(TensorProductCell<Cell>,
                 "apply_vci: the boundary quadrature of the VCI correction is written for the line / "
                 "quadrilateral faces of tensor-product cells (quad4, hex8)");
-  bool widened = false;
+  if (mine && static_cast<Index>(mine->size()) != mesh.num_cells())
+    raise("apply_vci: ", mine->size(), " cell flags for ", mesh.num_cells(), " cells");
+  std::vector<detail::EfgPointFailure<Dim>> widen;
+  detail::EfgPointFailure<Dim> fatal;
+  const auto failure = [](Index c, const Vec<Dim>& x, ShapeStatus st, int n) {
+    detail::EfgPointFailure<Dim> f;
+    f.cell = c;
+    for (int d = 0; d < Dim; ++d) f.x[static_cast<std::size_t>(d)] = x[d];
+    f.status = st;
+    f.n = n;
+    return f;
+  };
   const Index nn = mesh.num_nodes();
   PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
   Eigen::VectorXd m = Eigen::VectorXd::Zero(nn);
@@ -404,8 +481,9 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     }
     const bool unmatched = j - i == 1;
     i = j;
-    if (n_efg != 1) continue;                        // interior of the EFG zone, or no EFG cell at all
-    if (unmatched && against_a_cell(own)) continue;  // a non-conforming interior face
+    if (n_efg != 1) continue;  // interior of the EFG zone, or no EFG cell at all
+    if (mine && !(*mine)[static_cast<std::size_t>(own.cell)]) continue;  // another process's face
+    if (unmatched && against_a_cell(own)) continue;                      // a non-conforming interior face
     const auto ids = mesh.face_nodes(own);
     Eigen::Matrix<double, Dim, Cell::Face::num_corners> Xf;
     for (int a = 0; a < Cell::Face::num_corners; ++a)
@@ -430,16 +508,28 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
           (st == ShapeStatus::outside_hull || st == ShapeStatus::too_few_nodes ||
            st == ShapeStatus::singular)) {
         zone.widen_to_reach(mesh, own.cell, fq.x[q]);
-        widened = true;
+        widen.push_back(failure(own.cell, fq.x[q], st, s.n));
         continue;
       }
-      if (st != ShapeStatus::converged)
-        raise("EFG cell ", mesh.cell_id(own.cell), ": boundary integration point at (", fq.x[q].transpose(),
-              ") has shape-function status ", to_string(st), " with ", s.n, " support nodes");
+      if (st != ShapeStatus::converged) {
+        fatal = failure(own.cell, fq.x[q], st, s.n);
+        break;
+      }
       for (int a = 0; a < s.n; ++a) b.col(s.nodes[static_cast<std::size_t>(a)]) += v.N()[a] * fq.area[q];
     }
+    if (fatal.cell >= 0) break;
   }
-  if (widened) return false;
+  if (const auto all = detail::gathered_failures(std::vector<detail::EfgPointFailure<Dim>>{fatal}, comm);
+      !all.empty()) {
+    const auto& f = all.front();
+    raise("EFG cell ", mesh.cell_id(f.cell), ": boundary integration point at (", f.position().transpose(),
+          ") has shape-function status ", to_string(f.status), " with ", f.n, " support nodes");
+  }
+  // Every process widens the supports any process asked for (widen_to_reach is idempotent).
+  const auto asked = detail::gathered_failures(widen, comm);
+  if constexpr (Comm::distributed)
+    for (const auto& f : asked) zone.widen_to_reach(mesh, f.cell, f.position());
+  if (!asked.empty()) return false;
   // Domain sums over the EFG points.
   std::vector<char> efg_point(static_cast<std::size_t>(table.size()), 0);
   for (Index q = 0; q < table.size(); ++q) {
@@ -453,6 +543,11 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
       S.col(ids[a]) += w * G.col(static_cast<Eigen::Index>(a));
       m[ids[a]] += w * N[static_cast<Eigen::Index>(a)];
     }
+  }
+  if constexpr (Comm::distributed) {
+    comm.sum(std::span<double>(b.data(), static_cast<std::size_t>(b.size())));
+    comm.sum(std::span<double>(S.data(), static_cast<std::size_t>(S.size())));
+    comm.sum(std::span<double>(m.data(), static_cast<std::size_t>(m.size())));
   }
   PointMatrix<Dim> xi = PointMatrix<Dim>::Zero(Dim, nn);
   for (Index I : zone.nodes())

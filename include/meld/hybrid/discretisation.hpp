@@ -13,6 +13,7 @@
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/efg/efg_zone.hpp>
+#include <meld/efg/point_tables.hpp>
 #include <meld/geometry/box.hpp>
 #include <meld/io/discretisation.hpp>
 #include <meld/io/solution_vtu.hpp>
@@ -101,17 +102,6 @@ Index convert_region_to_efg(Discretisation<Dim>& d, const Box<Dim>& box) {
   return n;
 }
 
-/// How the integration points of a discretisation are laid out (the FE and EFG parts of
-/// HybridSolver::Params).
-struct DiscretisationParams {
-  bool fbar = true;      ///< F-bar FE points (the centre of each element gives J0)
-  int fe_order = 2;      ///< Gauss points per direction in FE elements
-  double dmax = 1.5;     ///< support size factor d_max^a of the EFG zone, d_I = dmax h_I
-  int efg_order = 3;     ///< Gauss points per direction in EFG background cells
-  bool vci = true;       ///< variationally consistent integration of the EFG points (meld::apply_vci)
-  bool efg_fbar = true;  ///< F-bar EFG points (the cell mean of det F gives J0, meld::use_cell_mean_fbar)
-};
-
 /// A built coupled discretisation.
 /// @tparam Dim 2 or 3
 /// @tparam Family the shape-function family of the EFG zone (a ShapeFunctionFamily)
@@ -136,21 +126,8 @@ class HybridDiscretisation {
     on_fe_.assign(static_cast<std::size_t>(num_nodes()), 0);
     for (Index c : fe)
       for (Index I : layout_.mesh.cells[static_cast<std::size_t>(c)]) on_fe_[static_cast<std::size_t>(I)] = 1;
-    add_fe_points<Dim>(layout_.mesh, fe, p.fe_order, points_, p.fbar ? &centres_ : nullptr);
     efg_ = std::make_unique<EfgZone<Dim>>(layout_.mesh, efg, p.dmax);
-    if (!efg_->empty()) {
-      const PointTable<Dim> fe_only = points_;
-      for (int round = 0;; ++round) {
-        points_ = fe_only;
-        add_efg_points<Dim>(layout_.mesh, *efg_, family_, p.efg_order, points_);
-        if (!p.vci) break;
-        // Boundary points of thin cells may widen supports; then the EFG points are rebuilt.
-        if (apply_vci<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p.efg_order, points_, round < 4))
-          break;
-      }
-      if (p.efg_fbar) use_cell_mean_fbar(points_, fe_only.size());
-    }
-    points_.shrink();
+    build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_);
     check_essential_faces(bcs);
   }
 
