@@ -42,6 +42,35 @@ if(TARGET meld::petsc)
                          PROPERTIES LABELS petsc ENVIRONMENT OMPI_MCA_mpi_yield_when_idle=1)
 endif()
 
+# Distributed runs (tests/mpi, parallel/): one executable with a PETSc main like tests/petsc, run
+# under mpirun with 2 and 3 ranks. Only where PETSc and an mpiexec are found; a fixture checks first
+# that mpirun starts the processes at all, so a broken MPI runtime shows as such. Open MPI refuses
+# root without --allow-run-as-root (CI runs as root), more ranks than cores without --oversubscribe,
+# and busy-waits on a loaded machine unless told to yield.
+if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE)
+  add_executable(meld_test_mpi mpi/main.cpp mpi/test_distributed.cpp)
+  target_link_libraries(meld_test_mpi PRIVATE meld_dev doctest::doctest ${MELD_BACKEND_TARGETS})
+  target_include_directories(meld_test_mpi PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_compile_definitions(meld_test_mpi PRIVATE MELD_ENABLE_ASSERTS=1)
+  execute_process(COMMAND ${MPIEXEC_EXECUTABLE} --version OUTPUT_VARIABLE mpiexec_version ERROR_QUIET)
+  set(mpiexec_flags ${MPIEXEC_PREFLAGS})
+  if(mpiexec_version MATCHES "Open MPI|OpenRTE")
+    list(APPEND mpiexec_flags --allow-run-as-root --oversubscribe --bind-to none)
+  endif()
+  set(mpi_environment "OMPI_MCA_mpi_yield_when_idle=1;OMP_NUM_THREADS=1")
+  add_test(NAME "mpi: mpiexec starts 3 processes"
+           COMMAND ${MPIEXEC_EXECUTABLE} ${mpiexec_flags} ${MPIEXEC_NUMPROC_FLAG} 3 ${CMAKE_COMMAND} -E true)
+  set_tests_properties("mpi: mpiexec starts 3 processes" PROPERTIES
+                       FIXTURES_SETUP meld_mpiexec LABELS mpi TIMEOUT 120 ENVIRONMENT "${mpi_environment}")
+  foreach(ranks 2 3)
+    set(name "mpi: distributed assembly and MUMPS solve on ${ranks} ranks")
+    add_test(NAME ${name} COMMAND ${MPIEXEC_EXECUTABLE} ${mpiexec_flags} ${MPIEXEC_NUMPROC_FLAG} ${ranks}
+                                  $<TARGET_FILE:meld_test_mpi>)
+    set_tests_properties(${name} PROPERTIES FIXTURES_REQUIRED meld_mpiexec LABELS mpi PROCESSORS ${ranks}
+                                            TIMEOUT 600 ENVIRONMENT "${mpi_environment}")
+  endforeach()
+endif()
+
 add_subdirectory(failtest)
 add_subdirectory(headers)
 # The optional headers (solve/cholmod.hpp, solve/umfpack.hpp, solve/petsc.hpp) compile on their own with their backends.

@@ -122,7 +122,26 @@ struct PetscParams {
   double reuse_rate = 0.5;
 };
 
-/// A LinearSolver on PETSc's KSP (single process: PETSC_COMM_SELF; see docs/design.md#petsc).
+/// The rows one process owns in a system distributed over the processes of `comm`: equations
+/// `[begin, end)` of the global system, the blocks of the processes following each other in rank
+/// order and covering every equation (meld::owned_equations gives them for a meld::Partition).
+struct PetscDistribution {
+  MPI_Comm comm = PETSC_COMM_WORLD;
+  Index begin = 0, end = 0;
+};
+
+/// A LinearSolver on PETSc's KSP: on one process (PETSC_COMM_SELF) by default, or distributed over
+/// the processes of a communicator (PetscDistribution; see docs/design.md#petsc and
+/// docs/design.md#distributed-runs).
+///
+/// - Distributed: every call is collective. Each process passes its own contributions, in the
+///   global equation numbering: `K` holds the entries of its own cells' points (an Assembler over
+///   its point table), `b` in solve() its part of the right-hand side; PETSc sums the contributions
+///   into one MPIAIJ matrix and one Vec whose rows are distributed as PetscDistribution says
+///   (COO insertion sends the rows owned elsewhere), and solve() gives every process the whole
+///   solution. Every call returns the same status on every process (a process that fails tells the
+///   others before any collective call that would wait for it). The Krylov methods run on the
+///   reduced system there (no DOF layout yet).
 ///
 /// - Assembly: the matrix is a PETSc AIJ matrix filled by COO insertion (MatSetPreallocationCOO
 ///   once per sparsity pattern, MatSetValuesCOO per factorisation), so the symbolic work (the COO
@@ -137,7 +156,8 @@ struct PetscParams {
 ///   of another kind (an unknown option value, PETSc not initialised) `invalid`. Nothing throws and
 ///   nothing aborts: PETSc's error handler is replaced during each call, and last_reason() keeps
 ///   PETSc's words (a KSPConvergedReason, a PCFailedReason, MUMPS's INFOG(1), an error message).
-/// - Copies: a copy has the same Params and nothing else (no matrix, factorisation or layout).
+/// - Copies: a copy has the same Params (and distribution) and nothing else (no matrix,
+///   factorisation or layout).
 class Petsc {
  public:
   using Params = PetscParams;
@@ -147,7 +167,15 @@ class Petsc {
 
   Petsc() : Petsc(Params{}) {}
   explicit Petsc(const Params& p) : p_(p), method_(p.method) {}
-  Petsc(const Petsc& o) : Petsc(o.p_) {}
+  /// A solver distributed as `d` says (collective over `d.comm` from the first analysis on).
+  Petsc(const Params& p, const PetscDistribution& d)
+      : p_(p), method_(p.method), distributed_(true), comm_(d.comm), row0_(d.begin), row1_(d.end) {}
+  Petsc(const Petsc& o) : Petsc(o.p_) {
+    distributed_ = o.distributed_;
+    comm_ = o.comm_;
+    row0_ = o.row0_;
+    row1_ = o.row1_;
+  }
   Petsc(Petsc&& o) noexcept { swap(o); }
   Petsc& operator=(const Petsc& o) {
     if (this != &o) {
@@ -164,6 +192,14 @@ class Petsc {
   ~Petsc() { destroy(); }
 
   const Params& params() const { return p_; }
+
+  /// Whether the system is distributed (PetscDistribution), and the rows this process owns.
+  bool distributed() const { return distributed_; }
+  std::pair<Index, Index> owned_rows() const { return {row0_, distributed_ ? row1_ : n_}; }
+  /// The PETSc matrix and right-hand side of the last factorisation and solve (null before), to
+  /// inspect: for a distributed system they hold the sums of every process's contributions.
+  ::Mat matrix() const { return A_; }
+  ::Vec rhs() const { return b_; }
 
   /// The DofLayoutAware hook: the layout of the matrices to come (copied).
   void set_dof_layout(const DofLayout& layout) {
@@ -188,16 +224,18 @@ class Petsc {
     if (!petsc_running()) return not_initialised();
     const Guard g(*this);
     reason_.clear();
-    if (!ksp_ || !key_.same(K)) {
+    // Distributed: a new pattern on one process is a new system on all of them.
+    if (any_process(!ksp_ || !key_.same(K))) {
       if (const auto st = build(K); st != SolverStatus::ok) return st;
     }
     fill_values(K);
-    if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO")) return error_status();
+    if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO"))
+      return agreed(error_status());
     const bool krylov = method_ != Method::mumps;
     const bool reuse = krylov && p_.reuse && !rebuild_ && setups_ > 0;
     if (!call(PCSetReusePreconditioner(pc_, reuse ? PETSC_TRUE : PETSC_FALSE), "PCSetReusePreconditioner"))
       return error_status();
-    const auto st = set_up();
+    const auto st = agreed(set_up());
     if (st != SolverStatus::ok) return st;
     if (!reuse) {
       ++setups_;
@@ -212,23 +250,27 @@ class Petsc {
   /// `x = K^{-1} b` (equations), to the forcing term's tolerance for the Krylov methods; a failure
   /// with a reused hierarchy is retried once with a new one.
   SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
-    if (!factored_ || b.size() != n_eq_) return SolverStatus::invalid;
+    if (!factored_ || (!distributed_ && b.size() != n_eq_)) return SolverStatus::invalid;
     if (!petsc_running()) return not_initialised();
+    if (distributed_ && any_process(b.size() != n_eq_)) return SolverStatus::invalid;
     const Guard g(*this);
     reason_.clear();
-    const double bnorm = b.norm();
+    double bnorm = b.norm();
+    if (distributed_)
+      if (const auto st = agreed(load_distributed_rhs(b, bnorm)); st != SolverStatus::ok) return st;
+    bnorm_ = bnorm;
     last_rtol_ = tolerance(bnorm);
-    auto st = krylov_solve(b, x);
+    auto st = agreed(krylov_solve(b, x));
     if (st == SolverStatus::not_converged && reused_) {
       // A reused hierarchy that no longer serves: build it for the current matrix and try again.
       const std::string first = reason_;
       if (!call(PCSetReusePreconditioner(pc_, PETSC_FALSE), "PCSetReusePreconditioner"))
         return error_status();
-      if (const auto su = set_up(); su != SolverStatus::ok) return su;
+      if (const auto su = agreed(set_up()); su != SolverStatus::ok) return su;
       ++setups_;
       reused_ = false;
       rate0_ = 0.0;
-      st = krylov_solve(b, x);
+      st = agreed(krylov_solve(b, x));
       if (st != SolverStatus::ok) reason_ = first + "; with a new preconditioner: " + reason_;
     }
     if (st == SolverStatus::ok) prev_bnorm_ = bnorm;
@@ -424,6 +466,16 @@ class Petsc {
     std::swap(last_code_, o.last_code_);
     std::swap(reason_, o.reason_);
     std::swap(message_, o.message_);
+    std::swap(distributed_, o.distributed_);
+    std::swap(comm_, o.comm_);
+    std::swap(row0_, o.row0_);
+    std::swap(row1_, o.row1_);
+    std::swap(rhs_rows_, o.rhs_rows_);
+    std::swap(rhs_values_, o.rhs_values_);
+    std::swap(in_rhs_, o.in_rhs_);
+    std::swap(gather_, o.gather_);
+    std::swap(x_all_, o.x_all_);
+    std::swap(bnorm_, o.bnorm_);
   }
 
   void destroy() {
@@ -433,7 +485,11 @@ class Petsc {
       MatDestroy(&A_);
       VecDestroy(&b_);
       VecDestroy(&x_);
+      VecScatterDestroy(&gather_);
+      VecDestroy(&x_all_);
     }
+    gather_ = nullptr;
+    x_all_ = nullptr;
     ksp_ = nullptr;
     pc_ = nullptr;
     A_ = nullptr;
@@ -467,11 +523,17 @@ class Petsc {
   SolverStatus build(const Eigen::SparseMatrix<double>& K) {
     destroy();
     reason_.clear();
-    if (const auto st = choose_method(); st != SolverStatus::ok) return st;
+    if (distributed_) {
+      // Before the first collective call: every process's method and rows, checked by all.
+      if (const auto st = agree_on_rows(K, choose_method()); st != SolverStatus::ok) return st;
+    } else if (const auto st = choose_method(); st != SolverStatus::ok) {
+      return st;
+    }
     n_eq_ = K.rows();
     const bool krylov = method_ != Method::mumps;
-    full_ = krylov && layout_.dim > 0 && layout_.num_dofs() == layout_.dim * layout_.num_nodes() &&
-            layout_.num_equations() == n_eq_ && K.rows() == K.cols();
+    full_ = !distributed_ && krylov && layout_.dim > 0 &&
+            layout_.num_dofs() == layout_.dim * layout_.num_nodes() && layout_.num_equations() == n_eq_ &&
+            K.rows() == K.cols();
     // The COO entries: K's in its storage order (row and column mapped to DOFs when full), then one
     // identity entry per prescribed DOF. The values are written in the same order each time.
     dof_of_eq_.clear();
@@ -510,8 +572,21 @@ class Petsc {
     }
     values_.assign(ci.size(), 0.0);
     const auto n = static_cast<PetscInt>(n_);
-    const MPI_Comm comm = PETSC_COMM_SELF;  // issue 15: the communicator of the distributed model
-    if (!call(MatCreate(comm, &A_), "MatCreate") || !call(MatSetSizes(A_, n, n, n, n), "MatSetSizes") ||
+    const MPI_Comm comm = distributed_ ? comm_ : PETSC_COMM_SELF;
+    const auto n_local = static_cast<PetscInt>(distributed_ ? row1_ - row0_ : n_);
+    if (const auto st = agreed(create_system(comm, n_local, n, ci, cj)); st != SolverStatus::ok) return st;
+    key_.set(K);
+    rebuild_ = true;
+    return SolverStatus::ok;
+  }
+
+  /// The matrix (COO pattern `ci`, `cj`), its vectors and the configured KSP on `comm`, `n_local`
+  /// of the `n` rows here; distributed, also the right-hand side's COO pattern (the rows of the
+  /// matrix entries given here) and the scatter that gathers the solution on every process.
+  SolverStatus create_system(MPI_Comm comm, PetscInt n_local, PetscInt n, std::vector<PetscInt>& ci,
+                             std::vector<PetscInt>& cj) {
+    if (!call(MatCreate(comm, &A_), "MatCreate") ||
+        !call(MatSetSizes(A_, n_local, n_local, n, n), "MatSetSizes") ||
         !call(MatSetType(A_, MATAIJ), "MatSetType") ||
         !call(MatSetOptionsPrefix(A_, p_.prefix.c_str()), "MatSetOptionsPrefix") ||
         (full_ && !call(MatSetBlockSize(A_, layout_.dim), "MatSetBlockSize")) ||
@@ -523,14 +598,95 @@ class Petsc {
          !call(MatSetOption(A_, MAT_SYMMETRY_ETERNAL, PETSC_TRUE), "MatSetOption")))
       return error_status();
     if (!call(MatCreateVecs(A_, &x_, &b_), "MatCreateVecs")) return error_status();
+    if (distributed_) {
+      rhs_rows_ = ci;
+      std::sort(rhs_rows_.begin(), rhs_rows_.end());
+      rhs_rows_.erase(std::unique(rhs_rows_.begin(), rhs_rows_.end()), rhs_rows_.end());
+      rhs_values_.assign(rhs_rows_.size(), 0.0);
+      in_rhs_.assign(static_cast<std::size_t>(n), 0);
+      for (const PetscInt r : rhs_rows_) in_rhs_[static_cast<std::size_t>(r)] = 1;
+      if (!call(VecSetPreallocationCOO(b_, static_cast<PetscCount>(rhs_rows_.size()), rhs_rows_.data()),
+                "VecSetPreallocationCOO") ||
+          !call(VecScatterCreateToAll(x_, &gather_, &x_all_), "VecScatterCreateToAll"))
+        return error_status();
+    }
     if (full_ && method_ == Method::gamg)
       if (const auto st = near_null_space(); st != SolverStatus::ok) return st;
     if (!call(KSPCreate(comm, &ksp_), "KSPCreate") ||
         !call(KSPSetOperators(ksp_, A_, A_), "KSPSetOperators") || !call(KSPGetPC(ksp_, &pc_), "KSPGetPC"))
       return error_status();
-    if (const auto st = configure(); st != SolverStatus::ok) return st;
-    key_.set(K);
-    rebuild_ = true;
+    return configure();
+  }
+
+  /// Distributed: the same status on every process, the worst of theirs (a process that was fine
+  /// says which status another one had). One process: `st`.
+  SolverStatus agreed(SolverStatus st) {
+    if (!distributed_) return st;
+    int mine = static_cast<int>(st), worst = mine;
+    MPI_Allreduce(&mine, &worst, 1, MPI_INT, MPI_MAX, comm_);
+    if (worst != mine && st == SolverStatus::ok)
+      reason_ = detail::cat("another process failed (", to_string(static_cast<SolverStatus>(worst)), ")");
+    return static_cast<SolverStatus>(worst);
+  }
+  /// Distributed: whether `flag` holds on any process. One process: `flag`.
+  bool any_process(bool flag) const {
+    if (!distributed_) return flag;
+    int in = flag ? 1 : 0, out = 0;
+    MPI_Allreduce(&in, &out, 1, MPI_INT, MPI_MAX, comm_);
+    return out != 0;
+  }
+
+  /// Distributed: every process's status `st` of the method, rows and matrix size, gathered and
+  /// checked by every process (the same verdict everywhere): the sizes agree and the row blocks
+  /// follow each other in rank order from 0 to the last equation.
+  SolverStatus agree_on_rows(const Eigen::SparseMatrix<double>& K, SolverStatus st) {
+    int size = 1;
+    MPI_Comm_size(comm_, &size);
+    const long long mine[5] = {static_cast<long long>(st), static_cast<long long>(row0_),
+                               static_cast<long long>(row1_), static_cast<long long>(K.rows()),
+                               static_cast<long long>(K.cols())};
+    std::vector<long long> all(5 * static_cast<std::size_t>(size));
+    MPI_Allgather(mine, 5, MPI_LONG_LONG, all.data(), 5, MPI_LONG_LONG, comm_);
+    long long expected = 0;
+    for (int p = 0; p < size; ++p) {
+      const long long* r = all.data() + 5 * p;
+      if (r[0] != static_cast<long long>(SolverStatus::ok)) {
+        if (st == SolverStatus::ok)
+          reason_ = detail::cat("process ", p, " failed (", to_string(static_cast<SolverStatus>(r[0])), ")");
+        return static_cast<SolverStatus>(r[0]);
+      }
+      if (r[3] != all[3] || r[4] != all[3] || r[1] != expected || r[2] < r[1]) {
+        reason_ = detail::cat(
+            "distributed system: process ", p, " has rows [", r[1], ", ", r[2], ") of a ", r[3], " x ", r[4],
+            " matrix; expected square matrices of one size on every process and rows from ", expected, " on");
+        return SolverStatus::invalid;
+      }
+      expected = r[2];
+    }
+    if (expected != all[3]) {
+      reason_ = detail::cat("distributed system: the rows of the processes end at ", expected,
+                            ", the matrix has ", all[3]);
+      return SolverStatus::invalid;
+    }
+    return SolverStatus::ok;
+  }
+
+  /// Distributed: this process's right-hand side contributions into the COO pattern of `b_`, and
+  /// the norm of the summed vector. A contribution outside the rows of this process's matrix
+  /// entries is refused (it has no place in the pattern).
+  SolverStatus load_distributed_rhs(const Eigen::VectorXd& b, double& bnorm) {
+    for (Index q = 0; q < n_eq_; ++q)
+      if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(q)]) {
+        reason_ = detail::cat("distributed solve: the right-hand side has an entry in equation ", q,
+                              ", which no matrix entry of this process touches");
+        return SolverStatus::invalid;
+      }
+    for (std::size_t k = 0; k < rhs_rows_.size(); ++k) rhs_values_[k] = b[rhs_rows_[k]];
+    PetscReal norm = 0.0;
+    if (!call(VecSetValuesCOO(b_, rhs_values_.data(), INSERT_VALUES), "VecSetValuesCOO") ||
+        !call(VecNorm(b_, NORM_2, &norm), "VecNorm"))
+      return error_status();
+    bnorm = norm;
     return SolverStatus::ok;
   }
 
@@ -703,10 +859,13 @@ class Petsc {
     if (!call(KSPSetTolerances(ksp_, last_rtol_, PETSC_DEFAULT, PETSC_DEFAULT, PETSC_DEFAULT),
               "KSPSetTolerances"))
       return error_status();
-    PetscScalar* v = nullptr;
-    if (!call(VecSet(b_, 0.0), "VecSet") || !call(VecGetArray(b_, &v), "VecGetArray")) return error_status();
-    for (Index q = 0; q < n_eq_; ++q) v[full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : q] = b[q];
-    if (!call(VecRestoreArray(b_, &v), "VecRestoreArray")) return error_status();
+    if (!distributed_) {  // distributed: solve() has loaded it
+      PetscScalar* v = nullptr;
+      if (!call(VecSet(b_, 0.0), "VecSet") || !call(VecGetArray(b_, &v), "VecGetArray"))
+        return error_status();
+      for (Index q = 0; q < n_eq_; ++q) v[full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : q] = b[q];
+      if (!call(VecRestoreArray(b_, &v), "VecRestoreArray")) return error_status();
+    }
     PetscErrorCode code = 0;
     {
       const Options scope(*this);  // -ksp_view and the like are read at the end of the solve
@@ -725,21 +884,29 @@ class Petsc {
       const char* text = nullptr;
       KSPGetConvergedReasonString(ksp_, &text);
       reason_ = detail::cat(text ? text : "KSP diverged", " after ", its, " iterations (relative residual ",
-                            b.norm() > 0.0 ? rnorm / b.norm() : 0.0, ", tolerance ", last_rtol_, ")");
+                            bnorm_ > 0.0 ? rnorm / bnorm_ : 0.0, ", tolerance ", last_rtol_, ")");
       return why == KSP_DIVERGED_PC_FAILED ? SolverStatus::factorization_failed : SolverStatus::not_converged;
     }
+    // Distributed: the whole solution on every process.
+    ::Vec whole = x_;
+    if (distributed_) {
+      if (!call(VecScatterBegin(gather_, x_, x_all_, INSERT_VALUES, SCATTER_FORWARD), "VecScatterBegin") ||
+          !call(VecScatterEnd(gather_, x_, x_all_, INSERT_VALUES, SCATTER_FORWARD), "VecScatterEnd"))
+        return error_status();
+      whole = x_all_;
+    }
     const PetscScalar* r = nullptr;
-    if (!call(VecGetArrayRead(x_, &r), "VecGetArrayRead")) return error_status();
+    if (!call(VecGetArrayRead(whole, &r), "VecGetArrayRead")) return error_status();
     x.resize(n_eq_);
     for (Index q = 0; q < n_eq_; ++q) x[q] = r[full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : q];
-    if (!call(VecRestoreArrayRead(x_, &r), "VecRestoreArrayRead")) return error_status();
+    if (!call(VecRestoreArrayRead(whole, &r), "VecRestoreArrayRead")) return error_status();
     if (!x.allFinite()) {
       reason_ = "the solution is not finite";
       return method_ == Method::mumps ? SolverStatus::factorization_failed : SolverStatus::not_converged;
     }
     // Reuse rule: decades of residual reduction per iteration against the first solve after a build.
-    if (method_ != Method::mumps && its > 0 && rnorm > 0.0 && b.norm() > 0.0) {
-      const double rate = std::log10(b.norm() / rnorm) / static_cast<double>(its);
+    if (method_ != Method::mumps && its > 0 && rnorm > 0.0 && bnorm_ > 0.0) {
+      const double rate = std::log10(bnorm_ / rnorm) / static_cast<double>(its);
       if (rate0_ <= 0.0)
         rate0_ = rate;
       else if (rate < p_.reuse_rate * rate0_)
@@ -772,6 +939,16 @@ class Petsc {
   double fixed_rtol_ = 0.0;  // > 0: a -ksp_rtol of the options database, used instead of the forcing
   PetscErrorCode last_code_ = 0;
   std::string reason_, message_;
+  // Distributed systems (PetscDistribution)
+  bool distributed_ = false;
+  MPI_Comm comm_ = MPI_COMM_NULL;
+  Index row0_ = 0, row1_ = 0;            // the rows owned here
+  std::vector<PetscInt> rhs_rows_;       // COO pattern of the right-hand side: the rows of our entries
+  std::vector<PetscScalar> rhs_values_;  // their values, in that order
+  std::vector<char> in_rhs_;             // per equation: in rhs_rows_
+  VecScatter gather_ = nullptr;          // x_ to x_all_, the whole solution on every process
+  ::Vec x_all_ = nullptr;
+  double bnorm_ = 0.0;  // |b| of the current solve
 };
 
 static_assert(LinearSolver<Petsc>);

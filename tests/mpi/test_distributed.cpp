@@ -1,0 +1,256 @@
+// Distributed assembly under mpirun (2 and 3 ranks): each rank builds the point tables of its own
+// cells (meld::RankDiscretisation) and assembles them; PETSc sums the contributions into one
+// MPIAIJ matrix and one residual Vec (COO insertion), which must equal the one-process assembly of
+// the same discretisation to 1e-14 (all-FE with F-bar; hybrid with an EFG zone across the
+// partition boundary, VCI and cell-mean F-bar), and MUMPS on the distributed matrix must give the
+// one-process solution to 1e-12. A rank that hits bad input raises on every rank, none hangs.
+
+#include <meld/approx/maxent.hpp>
+#include <meld/assemble/assembler.hpp>
+#include <meld/hybrid/discretisation.hpp>
+#include <meld/material/j2_finite_strain.hpp>
+#include <meld/mesh/generators.hpp>
+#include <meld/parallel/mpi_collective.hpp>
+#include <meld/parallel/partition.hpp>
+#include <meld/parallel/rank_discretisation.hpp>
+#include <meld/solve/eigen_solvers.hpp>
+#include <meld/solve/petsc.hpp>
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+#include <vector>
+
+namespace {
+
+using meld::Index;
+using Family = meld::MaxEnt<3, meld::CubicSpline>;
+
+const meld::MpiCollective& world() {
+  static const meld::MpiCollective c(PETSC_COMM_WORLD);
+  return c;
+}
+double max_over_ranks(double v) {
+  double out = 0.0;
+  MPI_Allreduce(&v, &out, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD);
+  return out;
+}
+Index sum_over_ranks(Index v) {
+  long long in = v, out = 0;
+  MPI_Allreduce(&in, &out, 1, MPI_LONG_LONG, MPI_SUM, PETSC_COMM_WORLD);
+  return static_cast<Index>(out);
+}
+
+// A unit cube of 4 x 4 x 4 hex8; `hybrid`: the cells with x + y < 1 are EFG background cells, a
+// staircase zone that any balanced partition of the cube cuts.
+meld::Discretisation<3> cube_layout(bool hybrid) {
+  auto d =
+      meld::all_fe_discretisation(meld::box_mesh<3>(meld::Vec<3>::Zero(), meld::Vec<3>::Ones(), {4, 4, 4}));
+  if (hybrid)
+    for (Index e = 0; e < d.mesh.num_cells(); ++e) {
+      const auto c = d.mesh.centroid(e);
+      d.is_efg[static_cast<std::size_t>(e)] = c[0] + c[1] < 1.0;
+    }
+  return d;
+}
+
+// Fixed base, the top held in z, the rest free.
+meld::DofMap<3> cube_dofs(const meld::Mesh<3>& m) {
+  meld::DofMap<3> dofs(m.num_nodes());
+  for (Index I : m.node_set("zmin"))
+    for (int k = 0; k < 3; ++k) dofs.constrain(I, k);
+  for (Index I : m.node_set("zmax")) dofs.constrain(I, 2);
+  dofs.finalize();
+  return dofs;
+}
+
+// A smooth field with stretch, shear and twist, large enough that J2 yields at some points.
+Eigen::VectorXd cube_displacement(const meld::Mesh<3>& m) {
+  Eigen::VectorXd u(3 * m.num_nodes());
+  for (Index I = 0; I < m.num_nodes(); ++I) {
+    const double x = m.nodes(0, I), y = m.nodes(1, I), z = m.nodes(2, I);
+    u[3 * I] = 0.03 * std::sin(2.0 * x + y) * z + 0.01 * y * z;
+    u[3 * I + 1] = 0.02 * x * z - 0.015 * std::cos(3.0 * y) * z;
+    u[3 * I + 2] = -0.04 * z * (1.0 + 0.3 * x * y);
+  }
+  return u;
+}
+
+struct Assembled {
+  Eigen::SparseMatrix<double> K;
+  Eigen::VectorXd r;  // residual -f_int on the free DOFs
+  Index plastic = 0;
+};
+
+Assembled assemble(const meld::PointTable<3>& points, const meld::PointTable<3>* centres,
+                   const meld::DofMap<3>& dofs, const Eigen::VectorXd& u) {
+  const meld::J2FiniteStrain material({.E = 1.0e5, .nu = 0.3, .sigma_y = 300.0});
+  meld::Assembler<3> a(points, centres, dofs);
+  std::vector<meld::J2FiniteStrain::State> old_states(static_cast<std::size_t>(points.size())),
+      new_states = old_states;
+  Eigen::VectorXd f;
+  const auto report = a.assemble(material, u, old_states, new_states, f);
+  REQUIRE(report.ok());
+  return {a.matrix(), -dofs.restrict(f), report.plastic_points};
+}
+
+struct Agreement {
+  double matrix = 1.0, residual = 1.0, solution = 1.0;
+  Index pattern_mismatches = -1;
+  double off_rank = 0.0;  // fraction of the COO entries that go to rows another rank owns
+};
+
+// Every rank: its own cells' tables and assembly into one distributed PETSc system, compared with
+// the one-process assembly of the same layout (which every rank also builds: the mesh is small).
+Agreement distributed_against_serial(bool hybrid, bool fbar) {
+  const auto& comm = world();
+  const auto layout = cube_layout(hybrid);
+  auto partition = meld::partition_cells(layout.mesh, comm.size());
+  CHECK(partition.method ==
+        (meld::metis_available() ? meld::PartitionMethod::metis : meld::PartitionMethod::bisection));
+  meld::DiscretisationParams p;
+  p.fbar = fbar;
+  const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), p, comm);
+  const meld::HybridDiscretisation<3, Family> serial(mine.layout(), Family(), p, {});
+  const auto dofs = cube_dofs(mine.mesh());
+  const Eigen::VectorXd u = cube_displacement(mine.mesh());
+
+  // The premises: every point is built by exactly one rank; the hybrid zone has points on several.
+  CHECK(sum_over_ranks(mine.points().size()) == serial.points().size());
+  if (fbar) CHECK(sum_over_ranks(mine.fbar_centres()->size()) == serial.fbar_centres()->size());
+  Index efg_points = 0;
+  for (Index q = 0; q < mine.points().size(); ++q)
+    efg_points +=
+        mine.layout().is_efg[static_cast<std::size_t>(mine.points().cell[static_cast<std::size_t>(q)])];
+  if (hybrid) {
+    CHECK(sum_over_ranks(efg_points > 0 ? 1 : 0) >= std::min(comm.size(), 2));
+    // The ghost layer holds every node the rank's points read.
+    Index outside = 0;
+    for (Index I : mine.points().node) outside += !mine.ghosts().contains(I);
+    CHECK(sum_over_ranks(outside) == 0);
+  }
+
+  const auto whole = assemble(serial.points(), serial.fbar_centres(), dofs, u);
+  const auto part = assemble(mine.points(), mine.fbar_centres(), dofs, u);
+  CHECK(sum_over_ranks(part.plastic) == whole.plastic);
+  CHECK(whole.plastic > 0);
+
+  const auto [first, last] = meld::owned_equations(dofs, partition, comm.rank());
+  meld::Petsc solver(meld::PetscParams{}, {PETSC_COMM_WORLD, first, last});
+  const auto st = solver.factorize(part.K);
+  INFO(solver.last_reason());
+  REQUIRE(st == meld::SolverStatus::ok);
+  Eigen::VectorXd x;
+  REQUIRE(solver.solve(part.r, x) == meld::SolverStatus::ok);
+
+  Agreement a;
+  // The distributed matrix, row by row on the rows this rank owns, against the serial one.
+  PetscInt rows = 0, cols = 0, r0 = 0, r1 = 0;
+  MatGetSize(solver.matrix(), &rows, &cols);
+  MatGetOwnershipRange(solver.matrix(), &r0, &r1);
+  CHECK(rows == whole.K.rows());
+  CHECK(r0 == first);
+  CHECK(r1 == last);
+  const Eigen::SparseMatrix<double, Eigen::RowMajor> Ks = whole.K;
+  const double kmax =
+      max_over_ranks(Eigen::Map<const Eigen::VectorXd>(Ks.valuePtr(), Ks.nonZeros()).cwiseAbs().maxCoeff());
+  double dk = 0.0;
+  Index mismatches = 0;
+  for (PetscInt i = r0; i < r1; ++i) {
+    PetscInt n = 0;
+    const PetscInt* c = nullptr;
+    const PetscScalar* v = nullptr;
+    MatGetRow(solver.matrix(), i, &n, &c, &v);
+    Eigen::SparseMatrix<double, Eigen::RowMajor>::InnerIterator it(Ks, i);
+    PetscInt k = 0;
+    for (; it && k < n; ++it, ++k) {
+      mismatches += it.col() != c[k];
+      dk = std::max(dk, std::abs(it.value() - v[k]));
+    }
+    mismatches += (it ? 1 : 0) + (n - k);
+    MatRestoreRow(solver.matrix(), i, &n, &c, &v);
+  }
+  a.pattern_mismatches = sum_over_ranks(mismatches);
+  a.matrix = max_over_ranks(dk) / kmax;
+  // The residual Vec (the sum of the ranks' contributions) on the owned rows.
+  const PetscScalar* b = nullptr;
+  VecGetArrayRead(solver.rhs(), &b);
+  double dr = 0.0;
+  for (PetscInt i = r0; i < r1; ++i) dr = std::max(dr, std::abs(b[i - r0] - whole.r[i]));
+  VecRestoreArrayRead(solver.rhs(), &b);
+  a.residual = max_over_ranks(dr) / whole.r.cwiseAbs().maxCoeff();
+  // MUMPS on the distributed matrix against a one-process LU of the serial one.
+  meld::SparseLU lu;
+  REQUIRE(lu.factorize(whole.K) == meld::SolverStatus::ok);
+  Eigen::VectorXd xs;
+  REQUIRE(lu.solve(whole.r, xs) == meld::SolverStatus::ok);
+  a.solution = max_over_ranks((x - xs).cwiseAbs().maxCoeff()) / xs.cwiseAbs().maxCoeff();
+  // What COO insertion had to send: entries of this rank's cells in rows owned elsewhere.
+  Index off = 0;
+  for (Index j = 0; j < part.K.outerSize(); ++j)
+    for (Eigen::SparseMatrix<double>::InnerIterator it(part.K, j); it; ++it)
+      off += it.row() < first || it.row() >= last;
+  a.off_rank =
+      static_cast<double>(sum_over_ranks(off)) / static_cast<double>(sum_over_ranks(part.K.nonZeros()));
+  MESSAGE(comm.size(), " ranks, ", std::string(hybrid ? "hybrid" : "all-FE") + (fbar ? " with F-bar" : ""), ": ",
+          whole.K.rows(), " equations, ", sum_over_ranks(efg_points),
+          " EFG points; max relative difference: matrix ", a.matrix, ", residual ", a.residual,
+          ", MUMPS solution ", a.solution, "; ", 100.0 * a.off_rank,
+          " % of the entries go to rows of another rank");
+  return a;
+}
+
+}  // namespace
+
+TEST_CASE("distributed assembly: all-FE with F-bar equals the one-process matrix and residual") {
+  const auto a = distributed_against_serial(false, true);
+  CHECK(a.pattern_mismatches == 0);
+  CHECK(a.matrix < 1e-14);
+  CHECK(a.residual < 1e-14);
+  CHECK(a.solution < 1e-12);
+  if (world().size() > 1) CHECK(a.off_rank > 0.0);
+}
+
+TEST_CASE("distributed assembly: hybrid with an EFG zone across the partition boundary (VCI, F-bar)") {
+  const auto a = distributed_against_serial(true, true);
+  CHECK(a.pattern_mismatches == 0);
+  CHECK(a.matrix < 1e-14);
+  CHECK(a.residual < 1e-14);
+  CHECK(a.solution < 1e-12);
+  if (world().size() > 1) CHECK(a.off_rank > 0.0);
+}
+
+TEST_CASE("distributed runs: bad input on one rank is an error on every rank, not a hang") {
+  const auto& comm = world();
+  // An inverted FE element: only the rank that owns it meets it while building its FE points.
+  auto layout = cube_layout(true);
+  Index bad = -1;
+  for (Index e = 0; e < layout.mesh.num_cells() && bad < 0; ++e)
+    if (!layout.is_efg[static_cast<std::size_t>(e)]) bad = e;
+  auto& c = layout.mesh.cells[static_cast<std::size_t>(bad)];
+  std::swap(c[0], c[4]);
+  std::swap(c[1], c[5]);
+  std::swap(c[2], c[6]);
+  std::swap(c[3], c[7]);
+  const auto partition = meld::partition_cells(layout.mesh, comm.size());
+  std::string message;
+  try {
+    const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), {}, comm);
+  } catch (const meld::Error& e) {
+    message = e.what();
+  }
+  CHECK(sum_over_ranks(message.find("element " + std::to_string(bad)) != std::string::npos ? 1 : 0) ==
+        comm.size());
+  // Rows that do not tile the equations: every rank refuses the system, with the reason.
+  const auto good = cube_layout(false);
+  const auto p2 = meld::partition_cells(good.mesh, comm.size());
+  const meld::RankDiscretisation<3, Family> mine(good, p2, Family(), {}, comm);
+  const auto dofs = cube_dofs(mine.mesh());
+  const auto part = assemble(mine.points(), mine.fbar_centres(), dofs, cube_displacement(mine.mesh()));
+  meld::Petsc overlapping(meld::PetscParams{}, {PETSC_COMM_WORLD, 0, part.K.rows()});
+  const auto st = overlapping.factorize(part.K);
+  CHECK(sum_over_ranks(st == meld::SolverStatus::invalid ? 1 : 0) == comm.size());
+  if (comm.size() > 1) CHECK(overlapping.last_reason().find("rows") != std::string::npos);
+}
