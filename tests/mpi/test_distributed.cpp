@@ -56,14 +56,34 @@ meld::Discretisation<3> cube_layout(bool hybrid) {
   return d;
 }
 
-// Fixed base, the top held in z, the rest free.
-meld::DofMap<3> cube_dofs(const meld::Mesh<3>& m) {
+// The cube: fixed base, the top held in z. The plate: its symmetry planes and the loaded face in y.
+meld::DofMap<3> model_dofs(const meld::Mesh<3>& m) {
   meld::DofMap<3> dofs(m.num_nodes());
-  for (Index I : m.node_set("zmin"))
-    for (int k = 0; k < 3; ++k) dofs.constrain(I, k);
-  for (Index I : m.node_set("zmax")) dofs.constrain(I, 2);
+  if (m.node_sets.count("zmin")) {
+    for (Index I : m.node_set("zmin"))
+      for (int k = 0; k < 3; ++k) dofs.constrain(I, k);
+    for (Index I : m.node_set("zmax")) dofs.constrain(I, 2);
+  } else {
+    int k = 0;
+    for (const char* set : {"symmetry_x", "symmetry_y", "symmetry_z"}) {
+      for (Index I : m.node_set(set)) dofs.constrain(I, k);
+      ++k;
+    }
+    for (Index I : m.node_set("load")) dofs.constrain(I, 1);
+  }
   dofs.finalize();
   return dofs;
+}
+
+// The plate with a hole (level 0) with its corner region next to the hole as EFG cells: the mesh
+// is graded, and some supports must widen for the Gauss points to lie in their hulls.
+meld::Discretisation<3> plate_layout() {
+  auto d = meld::all_fe_discretisation(meld::plate_with_hole_mesh(0));
+  meld::Box<3> box;
+  box.lo = meld::Vec<3>(0.0, 0.0, -1.0);
+  box.hi = meld::Vec<3>(0.8, 0.8, 1.0);
+  meld::convert_region_to_efg(d, box);
+  return d;
 }
 
 // A smooth field with stretch, shear and twist, large enough that J2 yields at some points.
@@ -99,22 +119,30 @@ Assembled assemble(const meld::PointTable<3>& points, const meld::PointTable<3>*
 struct Agreement {
   double matrix = 1.0, residual = 1.0, solution = 1.0;
   Index pattern_mismatches = -1;
-  double off_rank = 0.0;  // fraction of the COO entries that go to rows another rank owns
+  double off_rank = 0.0;      // fraction of the COO entries that go to rows another rank owns
+  Index widened = 0;          // supports widened beyond d_max h_I
+  double solution_max = 1.0;  // the largest difference of the solutions relative to the largest entry
 };
 
 // Every rank: its own cells' tables and assembly into one distributed PETSc system, compared with
 // the one-process assembly of the same layout (which every rank also builds: the mesh is small).
-Agreement distributed_against_serial(bool hybrid, bool fbar) {
+Agreement distributed_against_serial(const meld::Discretisation<3>& layout,
+                                     const meld::DiscretisationParams& p, const std::string& name) {
   const auto& comm = world();
-  const auto layout = cube_layout(hybrid);
+  const bool hybrid = std::count(layout.is_efg.begin(), layout.is_efg.end(), char(1)) > 0, fbar = p.fbar;
   auto partition = meld::partition_cells(layout.mesh, comm.size());
   CHECK(partition.method ==
         (meld::metis_available() ? meld::PartitionMethod::metis : meld::PartitionMethod::bisection));
-  meld::DiscretisationParams p;
-  p.fbar = fbar;
   const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), p, comm);
   const meld::HybridDiscretisation<3, Family> serial(mine.layout(), Family(), p, {});
-  const auto dofs = cube_dofs(mine.mesh());
+  const auto dofs = model_dofs(mine.mesh());
+  // The supports every rank ended with are the one-process build's, widened ones included.
+  if (hybrid) {
+    const auto& d = mine.efg_zone().supports().radii();
+    const auto& ds = serial.efg_zone().supports().radii();
+    CHECK(sum_over_ranks(d.size() == ds.size() && d == ds ? 1 : 0) == comm.size());
+    CHECK(mine.efg_zone().enlarged_supports() == serial.efg_zone().enlarged_supports());
+  }
   const Eigen::VectorXd u = cube_displacement(mine.mesh());
 
   // The premises: every point is built by exactly one rank; the hybrid zone has points on several.
@@ -146,6 +174,7 @@ Agreement distributed_against_serial(bool hybrid, bool fbar) {
   REQUIRE(solver.solve(part.r, x) == meld::SolverStatus::ok);
 
   Agreement a;
+  a.widened = serial.efg_zone().enlarged_supports();
   // The distributed matrix, row by row on the rows this rank owns, against the serial one.
   PetscInt rows = 0, cols = 0, r0 = 0, r1 = 0;
   MatGetSize(solver.matrix(), &rows, &cols);
@@ -186,7 +215,9 @@ Agreement distributed_against_serial(bool hybrid, bool fbar) {
   REQUIRE(lu.factorize(whole.K) == meld::SolverStatus::ok);
   Eigen::VectorXd xs;
   REQUIRE(lu.solve(whole.r, xs) == meld::SolverStatus::ok);
-  a.solution = max_over_ranks((x - xs).cwiseAbs().maxCoeff()) / xs.cwiseAbs().maxCoeff();
+  // x is whole on every rank; the 2-norm of the difference relative to the solution's.
+  a.solution = max_over_ranks((x - xs).norm() / xs.norm());
+  a.solution_max = max_over_ranks((x - xs).cwiseAbs().maxCoeff() / xs.cwiseAbs().maxCoeff());
   // What COO insertion had to send: entries of this rank's cells in rows owned elsewhere.
   Index off = 0;
   for (Index j = 0; j < part.K.outerSize(); ++j)
@@ -194,32 +225,40 @@ Agreement distributed_against_serial(bool hybrid, bool fbar) {
       off += it.row() < first || it.row() >= last;
   a.off_rank =
       static_cast<double>(sum_over_ranks(off)) / static_cast<double>(sum_over_ranks(part.K.nonZeros()));
-  MESSAGE(comm.size(), " ranks, ", std::string(hybrid ? "hybrid" : "all-FE") + (fbar ? " with F-bar" : ""), ": ",
-          whole.K.rows(), " equations, ", sum_over_ranks(efg_points),
-          " EFG points; max relative difference: matrix ", a.matrix, ", residual ", a.residual,
-          ", MUMPS solution ", a.solution, "; ", 100.0 * a.off_rank,
-          " % of the entries go to rows of another rank");
+  MESSAGE(comm.size(), " ranks, ", name, ": ", whole.K.rows(), " equations, ", sum_over_ranks(efg_points),
+          " EFG points, ", a.widened,
+          " widened supports; largest difference relative to the largest entry: matrix ", a.matrix,
+          ", residual ", a.residual, ", MUMPS solution ", a.solution_max, " (2-norm ", a.solution, "); ",
+          100.0 * a.off_rank, " % of the entries go to rows of another rank");
   return a;
+}
+
+// The same pattern, matrix and residual to 1e-14 of their largest entries, the solution to 1e-12,
+// and (with several ranks) entries that PETSc had to send to another rank's rows.
+void check_agreement(const Agreement& a) {
+  CHECK(a.pattern_mismatches == 0);
+  CHECK(a.matrix < 1e-14);
+  CHECK(a.residual < 1e-14);
+  CHECK(a.solution < 1e-12);
+  if (world().size() > 1) CHECK(a.off_rank > 0.0);
 }
 
 }  // namespace
 
 TEST_CASE("distributed assembly: all-FE with F-bar equals the one-process matrix and residual") {
-  const auto a = distributed_against_serial(false, true);
-  CHECK(a.pattern_mismatches == 0);
-  CHECK(a.matrix < 1e-14);
-  CHECK(a.residual < 1e-14);
-  CHECK(a.solution < 1e-12);
-  if (world().size() > 1) CHECK(a.off_rank > 0.0);
+  check_agreement(distributed_against_serial(cube_layout(false), {}, "all-FE cube with F-bar"));
 }
 
 TEST_CASE("distributed assembly: hybrid with an EFG zone across the partition boundary (VCI, F-bar)") {
-  const auto a = distributed_against_serial(true, true);
-  CHECK(a.pattern_mismatches == 0);
-  CHECK(a.matrix < 1e-14);
-  CHECK(a.residual < 1e-14);
-  CHECK(a.solution < 1e-12);
-  if (world().size() > 1) CHECK(a.off_rank > 0.0);
+  check_agreement(distributed_against_serial(cube_layout(true), {}, "hybrid cube (VCI, F-bar)"));
+}
+
+TEST_CASE("distributed assembly: EFG supports widened on some ranks are widened on all") {
+  meld::DiscretisationParams p;
+  p.vci = false;  // VCI widens as it goes on one process (docs/design.md#distributed-runs)
+  const auto a = distributed_against_serial(plate_layout(), p, "hybrid plate (F-bar, no VCI)");
+  check_agreement(a);
+  CHECK(a.widened > 0);
 }
 
 TEST_CASE("distributed runs: bad input on one rank is an error on every rank, not a hang") {
@@ -247,7 +286,7 @@ TEST_CASE("distributed runs: bad input on one rank is an error on every rank, no
   const auto good = cube_layout(false);
   const auto p2 = meld::partition_cells(good.mesh, comm.size());
   const meld::RankDiscretisation<3, Family> mine(good, p2, Family(), {}, comm);
-  const auto dofs = cube_dofs(mine.mesh());
+  const auto dofs = model_dofs(mine.mesh());
   const auto part = assemble(mine.points(), mine.fbar_centres(), dofs, cube_displacement(mine.mesh()));
   meld::Petsc overlapping(meld::PetscParams{}, {PETSC_COMM_WORLD, 0, part.K.rows()});
   const auto st = overlapping.factorize(part.K);
