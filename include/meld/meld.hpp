@@ -18,6 +18,7 @@
 #include <meld/assemble/assembler.hpp>
 #include <meld/assemble/dof_map.hpp>
 #include <meld/assemble/point_table.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/config.hpp>
 #include <meld/core/dof_layout.hpp>
@@ -28,6 +29,7 @@
 #include <meld/core/solver_status.hpp>
 #include <meld/core/types.hpp>
 #include <meld/efg/efg_zone.hpp>
+#include <meld/efg/point_tables.hpp>
 #include <meld/fe/cells/default_cell.hpp>
 #include <meld/fe/cells/hex8.hpp>
 #include <meld/fe/cells/line2.hpp>
@@ -62,6 +64,8 @@
 #include <meld/mesh/mesh.hpp>
 #include <meld/mesh/reference_cell.hpp>
 #include <meld/mesh/topology.hpp>
+#include <meld/parallel/partition.hpp>
+#include <meld/parallel/rank_discretisation.hpp>
 #include <meld/runtime_hybrid_solver.hpp>
 #include <meld/solve/bisection.hpp>
 #include <meld/solve/direct_solver.hpp>
@@ -81,4 +85,5 @@
 
 #if defined(MELD_HAVE_PETSC)
 #include <meld/solve/petsc.hpp>
+#include <meld/parallel/mpi_collective.hpp>
 #endif
