@@ -18,6 +18,7 @@
 #include <meld/mesh/mesh.hpp>
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <numeric>
 #include <span>
