@@ -23,6 +23,7 @@
 #include <meld/core/dof_layout.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/material_response.hpp>
+#include <meld/core/line_reader.hpp>
 #include <meld/core/memory.hpp>
 #include <meld/core/shape_values.hpp>
 #include <meld/core/solver_status.hpp>

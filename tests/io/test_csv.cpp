@@ -158,3 +158,25 @@ TEST_CASE("read_csv_columns: a byte-order mark before the header is dropped") {
   CHECK(t.values(0, 0) == 1.0);
   CHECK(t.values(0, 1) == 0.5);
 }
+
+TEST_CASE("read_csv: lines have a maximum length, directories and missing files say why") {
+  if (std::filesystem::exists("/dev/zero")) {
+    // Issue 17: reading /dev/zero grew one line without bound.
+    CHECK_THROWS_WITH_AS(meld::io::read_csv("/dev/zero", 2, 3),
+                         doctest::Contains("/dev/zero:1: line longer than 1048576 bytes"), meld::Error);
+    CHECK_THROWS_WITH_AS(meld::io::read_csv_columns("/dev/zero", {"reaction"}),
+                         doctest::Contains("/dev/zero:1: line longer than 1048576 bytes"), meld::Error);
+  }
+  const std::string long_line = "1,2\n" + std::string(2 << 20, '1') + "\n";
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(write_temp("long.csv", long_line), 2, 3),
+                       doctest::Contains("long.csv:2: line longer than"), meld::Error);
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(std::filesystem::temp_directory_path(), 2, 3),
+                       doctest::Contains("Is a directory"), meld::Error);
+  CHECK_THROWS_WITH_AS(
+      meld::io::read_csv("/nonexistent/file.csv", 2, 3),
+      doctest::Contains("cannot open CSV file '/nonexistent/file.csv': No such file or directory"),
+      meld::Error);
+  // A field with a terminal escape sequence is quoted escaped.
+  CHECK_THROWS_WITH_AS(meld::io::read_csv(write_temp("escape.csv", "1,2\n3,\x1b[2J\n"), 2, 3),
+                       doctest::Contains("escape.csv:2: field 2 ('\\x1b[2J') is not a number"), meld::Error);
+}

@@ -8,6 +8,8 @@
 #include <array>
 #include <filesystem>
 #include <fstream>
+#include <optional>
+#include <sstream>
 #include <string>
 #include <type_traits>
 #include <vector>
@@ -142,4 +144,44 @@ TEST_CASE_TEMPLATE("discretisation: refined EFG cells relabelled FE are rejected
   // The check itself, as the solver's gate (validated_layout) calls it for a discretisation built in code.
   CHECK_THROWS_WITH_AS(meld::check_no_hanging_nodes(d, "here: "),
                        doctest::Contains(("here: FE elements " + rest).c_str()), meld::Error);
+}
+
+TEST_CASE("discretisation: counts beyond what the file holds, lines without end and directories are errors") {
+  using meld::io::read_discretisation;
+  // Issue 17: "nodes 1e12" was a bad_alloc, a 57-byte file claiming 4e7 cells touched 2.9 GB.
+  const std::string head = "meld-discretisation 1\ndim 3\n";
+  const auto nodes = write_temp("many_nodes.disc", head + "nodes 1000000000000\n0 0 0\n");
+  CHECK_THROWS_WITH_AS(
+      read_discretisation<3>(nodes),
+      doctest::Contains("many_nodes.disc:3: 1000000000000 nodes announced, but the 6 bytes left"),
+      meld::Error);
+  const auto cells = write_temp("many_cells.disc", head + "nodes 1\n0 0 0\ncells 40000000\n");
+  CHECK(std::filesystem::file_size(cells) == 57);
+  CHECK_THROWS_WITH_AS(read_discretisation<3>(cells),
+                       doctest::Contains("many_cells.disc:5: 40000000 cells announced"), meld::Error);
+  const auto negative = write_temp("negative.disc", head + "nodes -3\n");
+  CHECK_THROWS_WITH_AS(read_discretisation<3>(negative),
+                       doctest::Contains("negative.disc:3: expected a non-negative number of nodes"),
+                       meld::Error);
+  const auto set =
+      write_temp("many_entries.disc",
+                 std::string(small_2d).replace(std::string(small_2d).find("left 2"), 6, "left 99999999999"));
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(set), doctest::Contains("99999999999 set entries announced"),
+                       meld::Error);
+  // A stream of unknown size: the records are read as they come, the count cannot run ahead.
+  std::istringstream unsized(head + "nodes 1000000000000\n0 0 0\n");
+  CHECK_THROWS_WITH_AS(read_discretisation<3>(unsized, "pipe", std::nullopt),
+                       doctest::Contains("pipe:5: unexpected end of file"), meld::Error);
+  std::istringstream unsized_set(
+      std::string(small_2d).replace(std::string(small_2d).find("left 2"), 6, "left 999999999999"));
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(unsized_set, "pipe", std::nullopt),
+                       doctest::Contains("do not fit on one line"), meld::Error);
+  // /dev/zero has no newline and no end: the line limit ends it.
+  if (std::filesystem::exists("/dev/zero"))
+    CHECK_THROWS_WITH_AS(read_discretisation<3>("/dev/zero"),
+                         doctest::Contains("/dev/zero:1: line longer than 268435456 bytes"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<3>(std::filesystem::temp_directory_path()),
+                       doctest::Contains("Is a directory"), meld::Error);
+  CHECK_THROWS_WITH_AS(read_discretisation<2>(temp_path("missing.disc")),
+                       doctest::Contains("No such file or directory"), meld::Error);
 }

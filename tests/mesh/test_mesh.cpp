@@ -12,8 +12,10 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <set>
+#include <sstream>
 
 namespace {
 
@@ -248,6 +250,35 @@ TEST_CASE("Gmsh reader: malformed files raise meld::Error with the file line") {
   fails_with("face.msh", replaced("20 1 4 10 7", "20 1 5 11 7"), "is not a face of any hexahedron");
   fails_with("notgmsh.msh", "hello world\n", "notgmsh.msh:1: expected a section");
   CHECK_THROWS_WITH_AS(meld::read_gmsh<3>("/nonexistent.msh"), doctest::Contains("cannot open"), meld::Error);
+}
+
+TEST_CASE(
+    "Gmsh reader: counts beyond the file, negative counts and endless lines are errors, not allocations") {
+  std::string text = two_hexes;
+  auto replaced = [&](const std::string& from, const std::string& to) {
+    std::string t = text;
+    const auto pos = t.find(from);
+    REQUIRE(pos != std::string::npos);
+    return t.replace(pos, from.size(), to);
+  };
+  // Issue 17: the $Nodes counts were allocation sizes (1e12 nodes: bad_alloc; -1: length_error).
+  auto fails_with = [&](const std::string& name, const std::string& content, const std::string& what) {
+    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(write_file(name, content)), doctest::Contains(what.c_str()),
+                         meld::Error);
+  };
+  const std::string many_nodes = replaced("$Nodes\n1 12 1 12\n", "$Nodes\n1 1000000000000 1 12\n");
+  fails_with("many_nodes.msh", many_nodes, "many_nodes.msh:17: 1000000000000 nodes announced, but the");
+  fails_with("many_in_block.msh", replaced("\n3 1 0 12\n", "\n3 1 0 1000000000000\n"),
+             "many_in_block.msh:18: 1000000000000 nodes announced");
+  fails_with("negative_block.msh", replaced("\n3 1 0 12\n", "\n3 1 0 -1\n"),
+             "negative_block.msh:18: a negative number of nodes (-1)");
+  if (std::filesystem::exists("/dev/zero"))
+    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>("/dev/zero"), doctest::Contains("/dev/zero:1: line longer than"),
+                         meld::Error);
+  // From a stream of unknown size the node records are read as they come.
+  std::istringstream unsized(many_nodes);
+  CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(unsized, "pipe", std::nullopt),
+                       doctest::Contains("the $Nodes header announced"), meld::Error);
 }
 
 TEST_CASE("mesh validation rejects overlapping cells with distinct nodes, naming both") {

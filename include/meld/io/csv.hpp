@@ -5,9 +5,11 @@
 /// UTF-8 byte-order mark at the start of the file is dropped. In read_csv a first line is a header
 /// only when none of its fields is a number (so a first data row with a typo is an error, not a
 /// header that swallows a node), and it must name as many columns as the rows hold; any other line
-/// that does not parse is an error. Every error names the file and the line.
+/// that does not parse is an error. Every error names the file and the line. A line is at most
+/// 1 MiB (meld::LineReader), so no input makes the reader grow without bound.
 
 #include <meld/core/error.hpp>
+#include <meld/core/line_reader.hpp>
 
 #include <Eigen/Core>
 
@@ -16,6 +18,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <istream>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -64,18 +68,19 @@ inline bool parse_double(std::string_view s, double& v) {
 
 }  // namespace detail
 
-/// Read a CSV file whose rows hold between `min_cols` and `max_cols` numbers; every row must
-/// have the same count as the first. Raises meld::Error "file:line: ..." on any problem.
-inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int max_cols) {
-  std::ifstream in(file);
-  if (!in) raise("cannot open '", file.string(), "' for reading");
+/// Read a CSV table whose rows hold between `min_cols` and `max_cols` numbers from `in`, named
+/// `file` in messages (`size`: its length in bytes where known); every row must have the same
+/// count as the first. Raises meld::Error "name:line: ..." on any problem.
+inline CsvTable read_csv(std::istream& in, const std::string& file, std::optional<std::uintmax_t> size,
+                         int min_cols, int max_cols) {
+  LineReader reader(in, file, size);
   CsvTable t;
   std::vector<double> data;
   int cols = -1, line_no = 0;
   std::string line;
   bool first_content = true;
   int header_line = 0;
-  while (std::getline(in, line)) {
+  while (reader.next(line)) {
     if (++line_no == 1) detail::strip_bom(line);
     const auto s = detail::trim(line);
     if (s.empty() || s.front() == '#') continue;
@@ -94,8 +99,8 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
       }
       std::size_t bad = 0;
       while (bad < fields.size() && detail::parse_double(fields[bad], row[bad])) ++bad;
-      raise(file.string(), ":", line_no, ": field ", bad + 1, " ('", std::string(fields[bad]),
-            "') is not a number", first_content ? " (a header line has no numbers at all)" : "");
+      raise(file, ":", line_no, ": field ", bad + 1, " ('", std::string(fields[bad]), "') is not a number",
+            first_content ? " (a header line has no numbers at all)" : "");
     }
     first_content = false;
     const int n = static_cast<int>(row.size());
@@ -103,25 +108,31 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
       if (n < min_cols || n > max_cols) {
         const std::string want =
             min_cols == max_cols ? std::to_string(min_cols) : meld::detail::cat(min_cols, " to ", max_cols);
-        raise(file.string(), ":", line_no, ": expected ", want, " numbers per row, found ", n);
+        raise(file, ":", line_no, ": expected ", want, " numbers per row, found ", n);
       }
       cols = n;
       if (!t.header.empty() && static_cast<int>(t.header.size()) != cols)
-        raise(file.string(), ":", line_no, ": ", cols, " numbers, but the header on line ", header_line,
-              " names ", t.header.size(), " columns");
+        raise(file, ":", line_no, ": ", cols, " numbers, but the header on line ", header_line, " names ",
+              t.header.size(), " columns");
     } else if (n != cols) {
-      raise(file.string(), ":", line_no, ": expected ", cols, " numbers as on the first row, found ", n);
+      raise(file, ":", line_no, ": expected ", cols, " numbers as on the first row, found ", n);
     }
     for (double v : row)
-      if (!std::isfinite(v)) raise(file.string(), ":", line_no, ": non-finite value");
+      if (!std::isfinite(v)) raise(file, ":", line_no, ": non-finite value");
     data.insert(data.end(), row.begin(), row.end());
     t.lines.push_back(line_no);
   }
-  if (cols < 0) raise(file.string(), ": no data rows");
+  if (cols < 0) raise(file, ": no data rows");
   const auto rows = static_cast<Eigen::Index>(t.lines.size());
   t.values = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
       data.data(), rows, cols);
   return t;
+}
+
+/// read_csv of the file `file`; its messages name the file.
+inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int max_cols) {
+  auto in = open_for_reading(file, "CSV file");
+  return read_csv(in, file.string(), LineReader::file_size(file), min_cols, max_cols);
 }
 
 /// Read the columns named `names`, in that order, of a CSV file whose first line (blank and '#'
@@ -129,24 +140,25 @@ inline CsvTable read_csv(const std::filesystem::path& file, int min_cols, int ma
 /// `error_percent` column of reaction.csv does, DESIGN 10.3). The table's `header` is `names`; a
 /// file with a header and no rows gives a table of no rows. Raises meld::Error "file:line: ..." when
 /// a name is not in the header, a row has no field for one, or such a field is not a finite number.
-inline CsvTable read_csv_columns(const std::filesystem::path& file, const std::vector<std::string>& names) {
+/// `in`, `file`, `size`: as in read_csv.
+inline CsvTable read_csv_columns(std::istream& in, const std::string& file,
+                                 std::optional<std::uintmax_t> size, const std::vector<std::string>& names) {
   MELD_ASSERT(!names.empty(), "read_csv_columns: no column names");
-  std::ifstream in(file);
-  if (!in) raise("cannot open '", file.string(), "' for reading");
+  LineReader reader(in, file, size);
   CsvTable t;
   std::vector<std::size_t> field;  // field of each named column in a row
   std::vector<double> data;
   std::string line;
-  for (int line_no = 1; std::getline(in, line); ++line_no) {
+  for (int line_no = 1; reader.next(line); ++line_no) {
     if (line_no == 1) detail::strip_bom(line);
     const auto s = detail::trim(line);
     if (s.empty() || s.front() == '#') continue;
     const auto fields = detail::split(s);
     if (t.header.empty()) {
-      for (const auto& name : names) {
-        const auto it = std::find(fields.begin(), fields.end(), name);
+      for (const auto& column : names) {
+        const auto it = std::find(fields.begin(), fields.end(), column);
         if (it == fields.end())
-          raise(file.string(), ":", line_no, ": no column '", name, "' in the header '", std::string(s), "'");
+          raise(file, ":", line_no, ": no column '", column, "' in the header '", std::string(s), "'");
         field.push_back(static_cast<std::size_t>(it - fields.begin()));
       }
       t.header = names;
@@ -154,20 +166,26 @@ inline CsvTable read_csv_columns(const std::filesystem::path& file, const std::v
     }
     for (std::size_t k = 0; k < names.size(); ++k) {
       if (field[k] >= fields.size())
-        raise(file.string(), ":", line_no, ": ", fields.size(), " fields, so no '", names[k], "' (field ",
+        raise(file, ":", line_no, ": ", fields.size(), " fields, so no '", names[k], "' (field ",
               field[k] + 1, ")");
       double v = 0.0;
       if (!detail::parse_double(fields[field[k]], v) || !std::isfinite(v))
-        raise(file.string(), ":", line_no, ": ", names[k], " '", std::string(fields[field[k]]),
+        raise(file, ":", line_no, ": ", names[k], " '", std::string(fields[field[k]]),
               "' is not a finite number");
       data.push_back(v);
     }
     t.lines.push_back(line_no);
   }
-  if (t.header.empty()) raise(file.string(), ": no header line");
+  if (t.header.empty()) raise(file, ": no header line");
   t.values = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(
       data.data(), static_cast<Eigen::Index>(t.lines.size()), static_cast<Eigen::Index>(names.size()));
   return t;
+}
+
+/// read_csv_columns of the file `file`; its messages name the file.
+inline CsvTable read_csv_columns(const std::filesystem::path& file, const std::vector<std::string>& names) {
+  auto in = open_for_reading(file, "CSV file");
+  return read_csv_columns(in, file.string(), LineReader::file_size(file), names);
 }
 
 }  // namespace meld::io

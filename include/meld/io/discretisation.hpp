@@ -21,11 +21,14 @@
 
 #include <meld/adapt/refinement.hpp>
 #include <meld/core/error.hpp>
+#include <meld/core/line_reader.hpp>
 #include <meld/io/atomic_file.hpp>
 #include <meld/mesh/mesh.hpp>
 
 #include <filesystem>
 #include <fstream>
+#include <istream>
+#include <optional>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -114,36 +117,41 @@ void write_discretisation(const std::filesystem::path& path, const Discretisatio
   f.commit();
 }
 
-/// Read a discretisation written by write_discretisation. Raises meld::Error naming the file and
-/// line of the first problem (unknown record, wrong counts, numbers that do not parse, a
-/// dimension other than `Dim`), and validates the mesh (Mesh::validate).
+/// The longest line read_discretisation accepts: 256 MiB (a set of some 30 million entries).
+inline constexpr std::size_t discretisation_max_line = std::size_t{1} << 28;
+
+/// Read a discretisation written by write_discretisation from `in`, named `name` in messages
+/// (`size`: its length in bytes where known). Raises meld::Error naming the input and line of the
+/// first problem (unknown record, wrong counts, numbers that do not parse, a dimension other than
+/// `Dim`), and validates the mesh (Mesh::validate). A count is checked against the bytes left in
+/// the input (each node, cell or set entry takes a few) before anything is allocated from it,
+/// and a line is at most discretisation_max_line bytes (meld::LineReader).
 template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
-Discretisation<Dim, Cell> read_discretisation(const std::filesystem::path& path) {
-  std::ifstream in(path);
-  if (!in) raise("cannot open discretisation file '", path.string(), "'");
+Discretisation<Dim, Cell> read_discretisation(std::istream& in, const std::string& name,
+                                              std::optional<std::uintmax_t> size) {
+  LineReader reader(in, name, size, discretisation_max_line);
   Discretisation<Dim, Cell> d;
   auto& m = d.mesh;
   std::string line;
-  long number = 0;
-  auto fail = [&](auto&&... what) -> void { raise(path.string(), ":", number, ": ", what...); };
+  auto fail = [&](auto&&... what) -> void { raise(name, ":", reader.line_number(), ": ", what...); };
   auto next = [&]() -> std::istringstream {
-    while (std::getline(in, line)) {
-      ++number;
+    while (reader.next(line)) {
       const auto p = line.find_first_not_of(" \t\r");
       if (p == std::string::npos || line[p] == '#') continue;
       return std::istringstream(line);
     }
-    ++number;
-    fail("unexpected end of file");
-    return {};
+    raise(name, ":", reader.line_number() + 1, ": unexpected end of file");
   };
   auto expect_end = [&](std::istringstream& s) {
     std::string extra;
     if (s >> extra) fail("unexpected '", extra, "' at the end of the line");
   };
-  auto count = [&](std::istringstream& s, const char* what) {
+  // A count, checked against the input left: `min_bytes` is the least one entry takes, its
+  // separator included.
+  auto count = [&](std::istringstream& s, const char* what, std::uintmax_t min_bytes) {
     long long k = -1;
-    if (!(s >> k) || k < 0) fail("expected a non-negative ", what, " count");
+    if (!(s >> k) || k < 0) fail("expected a non-negative number of ", what);
+    reader.check_count(k, min_bytes, what);
     return static_cast<Index>(k);
   };
   {
@@ -165,73 +173,97 @@ Discretisation<Dim, Cell> read_discretisation(const std::filesystem::path& path)
     auto s = next();
     std::string key;
     if (!(s >> key) || key != "nodes") fail("expected 'nodes <count>'");
-    const Index n = count(s, "node");
-    m.nodes.resize(Dim, n);
+    const Index n = count(s, "nodes", 2 * Dim);  // "x y z\n"
+    expect_end(s);
+    std::vector<double> coords;
+    coords.reserve(reader.reservable(n) * Dim);
     for (Index i = 0; i < n; ++i) {
       auto r = next();
+      double x[Dim];
       for (int k = 0; k < Dim; ++k)
-        if (!(r >> m.nodes(k, i))) fail("node ", i, ": expected ", Dim, " coordinates");
+        if (!(r >> x[k])) fail("node ", i, ": expected ", Dim, " coordinates");
       expect_end(r);
+      coords.insert(coords.end(), x, x + Dim);
     }
+    m.nodes = Eigen::Map<const PointMatrix<Dim>>(coords.data(), Dim, n);
   }
   {
     auto s = next();
     std::string key;
     if (!(s >> key) || key != "cells") fail("expected 'cells <count>'");
-    const Index n = count(s, "cell");
-    m.cells.resize(static_cast<std::size_t>(n));
-    m.cell_ids.resize(static_cast<std::size_t>(n));
-    d.is_efg.resize(static_cast<std::size_t>(n));
-    d.level.resize(static_cast<std::size_t>(n));
+    const Index n = count(s, "cells", 2 * (3 + Cell::num_corners));  // "id fe level c0 .. ck\n"
+    expect_end(s);
+    const auto reserve = reader.reservable(n);
+    m.cells.reserve(reserve);
+    m.cell_ids.reserve(reserve);
+    d.is_efg.reserve(reserve);
+    d.level.reserve(reserve);
     for (Index e = 0; e < n; ++e) {
       auto r = next();
       std::string zone;
-      const auto ue = static_cast<std::size_t>(e);
-      if (!(r >> m.cell_ids[ue] >> zone >> d.level[ue]))
-        fail("cell ", e, ": expected 'id zone level corners'");
+      Index id = 0;
+      int level = 0;
+      if (!(r >> id >> zone >> level)) fail("cell ", e, ": expected 'id zone level corners'");
       if (zone != "fe" && zone != "efg") fail("cell ", e, ": zone must be fe or efg, got '", zone, "'");
-      if (d.level[ue] < 0) fail("cell ", e, ": negative refinement level");
-      d.is_efg[ue] = zone == "efg";
-      for (auto& c : m.cells[ue])
+      if (level < 0) fail("cell ", e, ": negative refinement level");
+      CornerNodes<Cell> corners;
+      for (auto& c : corners)
         if (!(r >> c)) fail("cell ", e, ": expected ", Cell::num_corners, " corner node indices");
       expect_end(r);
+      m.cells.push_back(corners);
+      m.cell_ids.push_back(id);
+      d.is_efg.push_back(zone == "efg");
+      d.level.push_back(level);
     }
   }
   for (;;) {
     auto s = next();
-    std::string key, name;
+    std::string key;
     if (!(s >> key)) fail("empty record");
     if (key == "end") break;
     if (key != "node_set" && key != "face_set" && key != "cell_set")
       fail("unknown record '", key, "' (expected node_set, face_set, cell_set or end)");
-    if (!(s >> name)) fail(key, ": expected a name");
-    const Index k = count(s, "entry");
+    std::string set;
+    if (!(s >> set)) fail(key, ": expected a name");
+    // Entries on the next line: "i " per index, "c f " per face; one line holds them all.
+    const std::uintmax_t entry_bytes = key == "face_set" ? 4 : 2;
+    const Index k = count(s, "set entries", entry_bytes);
+    if (static_cast<std::uintmax_t>(k) > (reader.max_line() + 1) / entry_bytes)
+      fail(key, " '", set, "': ", k, " entries do not fit on one line of at most ", reader.max_line(),
+           " bytes");
     expect_end(s);
     auto r = next();
     if (key == "face_set") {
-      auto& faces = m.face_sets[name];
+      auto& faces = m.face_sets[set];
       faces.resize(static_cast<std::size_t>(k));
       for (auto& f : faces)
         if (!(r >> f.cell >> f.face) || f.cell < 0 || f.cell >= m.num_cells() || f.face < 0 ||
             f.face >= Cell::num_faces)
-          fail("face set '", name, "': expected ", k, " valid 'cell face' pairs");
+          fail("face set '", set, "': expected ", k, " valid 'cell face' pairs");
     } else {
-      auto& ids = key == "node_set" ? m.node_sets[name] : m.cell_sets[name];
+      auto& ids = key == "node_set" ? m.node_sets[set] : m.cell_sets[set];
       const Index limit = key == "node_set" ? m.num_nodes() : m.num_cells();
       ids.resize(static_cast<std::size_t>(k));
       for (auto& i : ids)
         if (!(r >> i) || i < 0 || i >= limit)
-          fail(key, " '", name, "': expected ", k, " indices below ", limit);
+          fail(key, " '", set, "': expected ", k, " indices below ", limit);
     }
     expect_end(r);
   }
   try {
     m.validate();
   } catch (const Error& e) {
-    raise(path.string(), ": ", e.what());
+    raise(name, ": ", e.what());
   }
-  check_no_hanging_nodes(d, path.string() + ": ");
+  check_no_hanging_nodes(d, name + ": ");
   return d;
+}
+
+/// read_discretisation of the file `path`; its messages name the file.
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+Discretisation<Dim, Cell> read_discretisation(const std::filesystem::path& path) {
+  auto in = open_for_reading(path, "discretisation file");
+  return read_discretisation<Dim, Cell>(in, path.string(), LineReader::file_size(path));
 }
 
 }  // namespace io

@@ -10,6 +10,7 @@
 /// Every error names the file and the line.
 
 #include <meld/core/error.hpp>
+#include <meld/core/line_reader.hpp>
 #include <meld/mesh/mesh.hpp>
 #include <meld/mesh/topology.hpp>
 
@@ -17,8 +18,9 @@
 #include <charconv>
 #include <filesystem>
 #include <fstream>
+#include <istream>
 #include <map>
-#include <sstream>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -28,30 +30,32 @@ namespace meld {
 
 namespace detail {
 
-/// Whitespace-separated tokens of a text file, with line numbers for error messages.
+/// Whitespace-separated tokens of a text input, read a line at a time (meld::LineReader: lines of
+/// at most 1 MiB), with line numbers for error messages and the bytes left for checking counts.
 class GmshLexer {
  public:
-  GmshLexer(std::string text, std::string file) : text_(std::move(text)), file_(std::move(file)) {}
+  explicit GmshLexer(LineReader& reader) : reader_(reader) {}
 
   bool at_end() {
     skip_space();
-    return pos_ >= text_.size();
+    return pos_ >= line_.size();
   }
-  int line() const { return line_; }
-  const std::string& file() const { return file_; }
+  long line() const { return reader_.line_number(); }
+  const std::string& file() const { return reader_.name(); }
 
+  /// The next token; a quoted string ends on its line. The view lives until the next call.
   std::string_view token(const char* what) {
     skip_space();
-    if (pos_ >= text_.size()) fail("unexpected end of file, expected ", what);
+    if (pos_ >= line_.size()) fail("unexpected end of file, expected ", what);
     const std::size_t start = pos_;
-    if (text_[pos_] == '"') {  // quoted string
-      const auto end = text_.find('"', pos_ + 1);
-      if (end == std::string::npos || text_.find('\n', pos_) < end) fail("unterminated string");
+    if (line_[pos_] == '"') {
+      const auto end = line_.find('"', pos_ + 1);
+      if (end == std::string::npos) fail("unterminated string");
       pos_ = end + 1;
-      return std::string_view(text_).substr(start + 1, end - start - 1);
+      return std::string_view(line_).substr(start + 1, end - start - 1);
     }
-    while (pos_ < text_.size() && !is_space(text_[pos_])) ++pos_;
-    return std::string_view(text_).substr(start, pos_ - start);
+    while (pos_ < line_.size() && !is_space(line_[pos_])) ++pos_;
+    return std::string_view(line_).substr(start, pos_ - start);
   }
   long long integer(const char* what) {
     const auto t = token(what);
@@ -59,6 +63,12 @@ class GmshLexer {
     const auto r = std::from_chars(t.data(), t.data() + t.size(), v);
     if (r.ec != std::errc() || r.ptr != t.data() + t.size())
       fail("expected ", what, " (an integer), found '", std::string(t), "'");
+    return v;
+  }
+  /// integer() that must lie in [lo, hi].
+  long long integer(const char* what, long long lo, long long hi) {
+    const auto v = integer(what);
+    if (v < lo || v > hi) fail("expected ", what, " from ", lo, " to ", hi, ", found ", v);
     return v;
   }
   double real(const char* what) {
@@ -79,22 +89,29 @@ class GmshLexer {
       if (token("a section end") == word) return;
     fail("missing '", std::string(word), "'");
   }
+  /// Raises meld::Error unless `count` records of at least `min_bytes` each fit in what is left.
+  void check_count(long long count, std::uintmax_t min_bytes, const char* what) const {
+    reader_.check_count(count, min_bytes, what, line_.size() - pos_);
+  }
+  /// How many of `count` records to reserve (meld::LineReader::reservable).
+  std::size_t reservable(long long count) const { return reader_.reservable(count); }
   template <class... Parts>
   [[noreturn]] void fail(const Parts&... parts) const {
-    raise(file_, ":", line_, ": ", parts...);
+    raise(file(), ":", line(), ": ", parts...);
   }
 
  private:
   static bool is_space(char c) { return c == ' ' || c == '\t' || c == '\n' || c == '\r'; }
   void skip_space() {
-    while (pos_ < text_.size() && is_space(text_[pos_])) {
-      if (text_[pos_] == '\n') ++line_;
-      ++pos_;
+    for (;;) {
+      while (pos_ < line_.size() && is_space(line_[pos_])) ++pos_;
+      if (pos_ < line_.size() || !reader_.next(line_)) return;
+      pos_ = 0;
     }
   }
-  std::string text_, file_;
+  LineReader& reader_;
+  std::string line_;
   std::size_t pos_ = 0;
-  int line_ = 1;
 };
 
 /// Number of nodes of a Gmsh element type, or -1 when meld does not know it.
@@ -160,16 +177,15 @@ inline const char* gmsh_type_name(int type) {
 
 }  // namespace detail
 
-/// Read a Gmsh 4.1 ASCII file into a `Mesh<Dim, Cell>` and validate it (meld::Mesh::validate).
-/// Elements of dimension Dim must be of type `Cell::gmsh_type`; boundary elements in physical
-/// groups of dimension Dim - 1 of type `Cell::Face::gmsh_type`.
+/// Read a Gmsh 4.1 ASCII mesh from `in`, named `file` in messages (`size`: its length in bytes
+/// where known), into a `Mesh<Dim, Cell>` and validate it (meld::Mesh::validate). Elements of
+/// dimension Dim must be of type `Cell::gmsh_type`; boundary elements in physical groups of
+/// dimension Dim - 1 of type `Cell::Face::gmsh_type`. The counts of the $Nodes and $Elements
+/// headers are checked against the bytes left before anything is allocated from them.
 template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
-Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) raise("cannot open Gmsh file '", path.string(), "'");
-  std::stringstream buf;
-  buf << in.rdbuf();
-  detail::GmshLexer lex(buf.str(), path.string());
+Mesh<Dim, Cell> read_gmsh(std::istream& in, const std::string& file, std::optional<std::uintmax_t> size) {
+  LineReader reader(in, file, size);
+  detail::GmshLexer lex(reader);
 
   constexpr int cell_type = Cell::gmsh_type, face_type = Cell::Face::gmsh_type;
   const char* const cell_noun = detail::gmsh_type_name(cell_type);
@@ -178,7 +194,8 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
   std::unordered_map<long long, Index> node_index;                   // Gmsh tag -> index
   std::vector<double> coords;
   struct Element {
-    int dim, type, line;
+    int dim, type;
+    long line;
     long long tag;
     std::vector<Index> nodes;
     std::vector<int> physicals;
@@ -189,14 +206,14 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
   while (!lex.at_end()) {
     const std::string section(lex.token("a section name"));
     if (section == "$MeshFormat") {
-      const int format_line = lex.line();
+      const long format_line = lex.line();
       const double version = lex.real("the format version");
       const long long file_type = lex.integer("the file type");
       lex.integer("the data size");
       if (version < 4.1 - 1e-9 || version >= 5.0)
-        raise(path.string(), ":", format_line, ": MSH format ", version, " is not supported (need 4.1)");
+        raise(file, ":", format_line, ": MSH format ", version, " is not supported (need 4.1)");
       if (file_type != 0)
-        raise(path.string(), ":", format_line, ": binary MSH files are not supported, save as ASCII");
+        raise(file, ":", format_line, ": binary MSH files are not supported, save as ASCII");
       lex.expect("$EndMeshFormat");
       have_format = true;
     } else if (section == "$PhysicalNames") {
@@ -228,19 +245,22 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
       const auto total = lex.integer("the number of nodes");
       lex.integer("the minimum node tag");
       lex.integer("the maximum node tag");
-      coords.reserve(static_cast<std::size_t>(std::max<long long>(total, 0)) * Dim);
+      // A node is at least its tag and three coordinates: "1\n0 0 0\n".
+      lex.check_count(total, 8, "nodes");
+      coords.reserve(lex.reservable(total) * Dim);
       for (long long b = 0; b < blocks; ++b) {
         lex.integer("an entity dimension");
         lex.integer("an entity tag");
         const auto parametric = lex.integer("the parametric flag");
         const auto n = lex.integer("the number of nodes in the block");
-        const auto entity_dim_line = lex.line();
-        (void)entity_dim_line;
-        std::vector<long long> tags(static_cast<std::size_t>(n));
-        for (auto& t : tags) {
-          t = lex.integer("a node tag");
+        lex.check_count(n, 8, "nodes");
+        std::vector<long long> tags;
+        tags.reserve(lex.reservable(n));
+        for (long long i = 0; i < n; ++i) {
+          const auto t = lex.integer("a node tag");
           const Index idx = static_cast<Index>(node_index.size());
           if (!node_index.emplace(t, idx).second) lex.fail("node tag ", t, " appears twice");
+          tags.push_back(t);
         }
         for (long long i = 0; i < n; ++i) {
           double x[3];
@@ -302,8 +322,8 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
       lex.fail("expected a section such as $Nodes, found '", section, "'");
     }
   }
-  if (!have_format) raise(path.string(), ": not a Gmsh file (no $MeshFormat section)");
-  if (!have_nodes || !have_elements) raise(path.string(), ": no $Nodes or $Elements section");
+  if (!have_format) raise(file, ": not a Gmsh file (no $MeshFormat section)");
+  if (!have_nodes || !have_elements) raise(file, ": no $Nodes or $Elements section");
 
   Mesh<Dim, Cell> mesh;
   const auto n_nodes = static_cast<Index>(coords.size() / Dim);
@@ -313,13 +333,13 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
     return f != physical_names.end() ? f->second : std::to_string(tag);
   };
   // Cells first, so boundary elements can be matched to their faces.
-  std::vector<int> cell_lines;
+  std::vector<long> cell_lines;
   for (const auto& el : elements)
     if (el.dim == Dim) {
       CornerNodes<Cell> c;
       if (el.nodes.size() != c.size())
-        raise(path.string(), ":", el.line, ": element ", el.tag, " has ", el.nodes.size(), " nodes, a ",
-              Cell::name, " cell has ", c.size());
+        raise(file, ":", el.line, ": element ", el.tag, " has ", el.nodes.size(), " nodes, a ", Cell::name,
+              " cell has ", c.size());
       std::copy(el.nodes.begin(), el.nodes.end(), c.begin());
       for (int p : el.physicals) mesh.cell_sets[group_name(Dim, p)].push_back(mesh.num_cells());
       mesh.cells.push_back(c);
@@ -327,8 +347,8 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
       cell_lines.push_back(el.line);
     }
   if (mesh.cells.empty())
-    raise(path.string(), ": no ", Cell::name, " cells (Gmsh ", cell_noun, ", type ", cell_type,
-          ") found (is this a ", Dim, "D mesh?)");
+    raise(file, ": no ", Cell::name, " cells (Gmsh ", cell_noun, ", type ", cell_type, ") found (is this a ",
+          Dim, "D mesh?)");
 
   // A boundary element is the face of the lowest cell that has its nodes.
   const auto faces = sorted_cell_faces(mesh);
@@ -346,14 +366,14 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
     }
     if (el.dim != Dim - 1 || el.physicals.empty()) continue;
     if (el.type != face_type)
-      raise(path.string(), ":", el.line, ": boundary element ", el.tag, " is a ",
-            detail::gmsh_type_name(el.type), "; face sets need ", detail::gmsh_type_name(face_type), "s");
+      raise(file, ":", el.line, ": boundary element ", el.tag, " is a ", detail::gmsh_type_name(el.type),
+            "; face sets need ", detail::gmsh_type_name(face_type), "s");
     FaceKey<Cell> k;
     std::copy(el.nodes.begin(), el.nodes.end(), k.begin());
     std::sort(k.begin(), k.end());
     const CellFace f = face_of(k);
     if (f.cell < 0)
-      raise(path.string(), ":", el.line, ": boundary element ", el.tag, " (physical group '",
+      raise(file, ":", el.line, ": boundary element ", el.tag, " (physical group '",
             group_name(el.dim, el.physicals.front()), "') is not a face of any ", cell_noun);
     for (int p : el.physicals) mesh.face_sets[group_name(el.dim, p)].push_back(f);
   }
@@ -369,9 +389,16 @@ Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
   try {
     mesh.validate();
   } catch (const Error& e) {
-    raise(path.string(), ": ", e.what());
+    raise(file, ": ", e.what());
   }
   return mesh;
+}
+
+/// read_gmsh of the file `path`; its messages name the file.
+template <int Dim, ReferenceCell Cell = DefaultCell<Dim>>
+Mesh<Dim, Cell> read_gmsh(const std::filesystem::path& path) {
+  auto in = open_for_reading(path, "Gmsh file");
+  return read_gmsh<Dim, Cell>(in, path.string(), LineReader::file_size(path));
 }
 
 }  // namespace meld
