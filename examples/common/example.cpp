@@ -11,7 +11,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <iostream>
 
 namespace example {
 
@@ -129,10 +128,12 @@ int study(const Options& base, const std::function<RunResult(const Options&)>& r
 
 int main(int argc, char** argv, const Options& defaults, const meld::io::RecorderOptions& labels,
          const std::function<RunResult(const Options&)>& run) {
-  try {
+  return guarded(argv[0], [&] {
+    doing("reading the command line");
     const Options o = parse(argc, argv, defaults);
 #if defined(MELD_HAVE_PETSC)
     // PETSc for the whole run (--solver petsc), with the PETSc options of the command line.
+    doing("starting PETSc");
     const meld::PetscSession petsc(o.petsc);
 #endif
     if (!o.study) {
@@ -140,10 +141,17 @@ int main(int argc, char** argv, const Options& defaults, const meld::io::Recorde
       return 0;
     }
     return study(o, run, labels);
-  } catch (const meld::Error& e) {
-    std::cerr << argv[0] << ": error: " << e.what() << '\n';
-    return 1;
+  });
+}
+
+std::string size_option(const Options& o) {
+  if (!o.discretisation.empty()) return "--discretisation " + o.discretisation.string();
+  if (!o.divisions.empty()) {
+    std::string d = "--divisions " + std::to_string(o.divisions[0]);
+    if (o.divisions.size() > 1) d += "," + std::to_string(o.divisions[1]);
+    return d;
   }
+  return "--refine " + std::to_string(o.refine);
 }
 
 }  // namespace example

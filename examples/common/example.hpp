@@ -4,6 +4,7 @@
 // and the error handling of main(). The policy bundles a command line can choose are compiled
 // once, in bundles.cpp.
 
+#include "guard.hpp"
 #include "options.hpp"
 
 #include <meld/io/step_recorder.hpp>
@@ -39,9 +40,13 @@ void print_progress(const Options& o, const meld::io::StepRow& row, const meld::
 /// The last lines: the time split and where the table went.
 void print_summary(const Options& o, const RunResult& r);
 
+/// The option that set the size of the starting mesh ("--refine 2", "--divisions 16",
+/// "--discretisation FILE"), for messages about it.
+std::string size_option(const Options& o);
+
 /// Parse the command line, then run the example once (`run`) or, with --study, the whole study
-/// (`labels`: the example's name and axis labels for study.svg); returns the process exit code. A
-/// meld::Error is printed, not thrown.
+/// (`labels`: the example's name and axis labels for study.svg); returns the process exit code.
+/// Every exception becomes one line on stderr and exit status 1 (guarded).
 int main(int argc, char** argv, const Options& defaults, const meld::io::RecorderOptions& labels,
          const std::function<RunResult(const Options&)>& run);
 

@@ -31,9 +31,14 @@ meld::io::RecorderOptions labels() {
 example::RunResult run(const example::Options& o) {
   // 1. The mesh: a uniform 8 x 8 x 8 grid of hexahedra at level 0 (`--divisions N`: N per
   //    direction, a multiple of 4). Node sets: roller_x, roller_y, base, footing.
+  //    A mesh too large for this machine is refused before it is made.
   if (o.divisions.size() > 1) meld::raise("--divisions: the footing takes one number (cells per direction)");
+  const long cells = o.divisions.empty() ? 8L << o.refine : o.divisions[0];
+  if (o.discretisation.empty())
+    example::check_memory(example::size_option(o), (cells + 1) * (cells + 1) * (cells + 1));
+  example::doing("building the mesh (" + example::size_option(o) + ")");
   meld::Mesh<3> mesh =
-      o.divisions.empty() ? meld::footing_mesh(o.refine) : meld::footing_mesh_cells(o.divisions[0]);
+      o.discretisation.empty() ? meld::footing_mesh_cells(static_cast<int>(cells)) : meld::Mesh<3>{};
 
   // 2. The material: undrained clay as von Mises, c = sigma_y / sqrt(3).
   example::Solver::Params params;
@@ -50,9 +55,11 @@ example::RunResult run(const example::Options& o) {
   params.adapt.limits.max_nodes = o.max_nodes;
 
   // 4. The solver on its starting discretisation.
+  example::doing("reading the starting discretisation");
   meld::Discretisation<3> start = o.discretisation.empty()
                                       ? meld::all_fe_discretisation(std::move(mesh))
                                       : meld::io::read_discretisation<3>(o.discretisation);
+  example::check_memory(example::size_option(o), static_cast<long>(start.mesh.num_nodes()));
   if (o.has_efg_region) {
     const auto& r = o.efg_region;
     meld::Box<3> box;
@@ -74,6 +81,8 @@ example::RunResult run(const example::Options& o) {
       {.node_set = "footing", .component = 2, .amplitude = -settlement},
   };
   solver.prescribe(conditions);
+  example::doing("building the discretisation (" + std::to_string(solver.num_nodes()) +
+                 " nodes: shape-function tables, sparsity pattern)");
   solver.build();
 
   // 6. The output of DESIGN.md 10.3.
@@ -89,6 +98,8 @@ example::RunResult run(const example::Options& o) {
   for (int step = 1; step <= o.steps; ++step) {
     const auto t0 = std::chrono::steady_clock::now();
     const double lambda = static_cast<double>(step) / o.steps;
+    example::doing("solving step " + std::to_string(step) + " (" + std::to_string(solver.num_nodes()) +
+                   " nodes)");
     const meld::AdaptiveStepReport rep = solver.advance(lambda, step);
     meld::io::StepRow row;
     row.step = step;
@@ -97,6 +108,7 @@ example::RunResult run(const example::Options& o) {
     row.newton_iterations = rep.iterations();
     row.error_percent = rep.estimated ? rep.eta : std::numeric_limits<double>::quiet_NaN();
     row.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    example::doing("writing the output of step " + std::to_string(step));
     recorder.record(solver, row, rep.adapt.changed);
     example::print_progress(o, recorder.rows().back(), rep, solver);
   }

@@ -31,12 +31,20 @@ meld::io::RecorderOptions labels() {
 
 example::RunResult run(const example::Options& o) {
   // 1. The mesh: hexahedra graded towards the hole, about 300 nodes at level 0. The generator names
-  //    the node and face sets used below (symmetry_x, symmetry_y, symmetry_z, load).
-  meld::Mesh<3> mesh = o.divisions.empty()
-                           ? meld::plate_with_hole_mesh(o.refine)
-                           : meld::plate_with_hole_mesh(meld::PlateWithHoleDivisions{
-                                 .in_plane = o.divisions[0],
-                                 .layers = o.divisions.size() > 1 ? o.divisions[1] : 2 * o.divisions[0]});
+  //    the node and face sets used below (symmetry_x, symmetry_y, symmetry_z, load). A mesh too
+  //    large for this machine is refused before it is made: the generator's layout has
+  //    80 f^2 + 20 f + 1 nodes in each of its layers + 1 planes (f the in-plane factor).
+  const meld::PlateWithHoleDivisions divisions =
+      o.divisions.empty() ? meld::PlateWithHoleDivisions{.in_plane = 1 << o.refine, .layers = 2 << o.refine}
+                          : meld::PlateWithHoleDivisions{
+                                .in_plane = o.divisions[0],
+                                .layers = o.divisions.size() > 1 ? o.divisions[1] : 2 * o.divisions[0]};
+  if (o.discretisation.empty() && divisions.in_plane <= 64 && divisions.layers <= 256) {
+    const long f = divisions.in_plane;
+    example::check_memory(example::size_option(o), (80 * f * f + 20 * f + 1) * (divisions.layers + 1));
+  }
+  example::doing("building the mesh (" + example::size_option(o) + ")");
+  meld::Mesh<3> mesh = o.discretisation.empty() ? meld::plate_with_hole_mesh(divisions) : meld::Mesh<3>{};
 
   // 2. The material: Hencky elasticity with von Mises perfect plasticity at finite strain
   //    (meld::J2FiniteStrain, exponential-map return, Kirchhoff stress).
@@ -58,9 +66,11 @@ example::RunResult run(const example::Options& o) {
 
   // 4. The solver on its starting discretisation: the mesh all FE, or a stage saved by an earlier
   //    adaptive run. Elements can also start as EFG background cells (same nodes, same DOFs).
+  example::doing("reading the starting discretisation");
   meld::Discretisation<3> start = o.discretisation.empty()
                                       ? meld::all_fe_discretisation(std::move(mesh))
                                       : meld::io::read_discretisation<3>(o.discretisation);
+  example::check_memory(example::size_option(o), static_cast<long>(start.mesh.num_nodes()));
   if (o.has_efg_region) {
     const auto& r = o.efg_region;
     meld::Box<3> box;
@@ -80,6 +90,8 @@ example::RunResult run(const example::Options& o) {
       {.node_set = "load", .component = 1, .amplitude = pull},  // u_y = 0.15 on y = 1.8 at the end
   };
   solver.prescribe(conditions);
+  example::doing("building the discretisation (" + std::to_string(solver.num_nodes()) +
+                 " nodes: shape-function tables, sparsity pattern)");
   solver.build();
 
   // 6. The output of DESIGN.md 10.3: reaction.csv, reaction.svg, a VTU file per step with a PVD
@@ -98,6 +110,8 @@ example::RunResult run(const example::Options& o) {
   for (int step = 1; step <= o.steps; ++step) {
     const auto t0 = std::chrono::steady_clock::now();
     const double lambda = static_cast<double>(step) / o.steps;
+    example::doing("solving step " + std::to_string(step) + " (" + std::to_string(solver.num_nodes()) +
+                   " nodes)");
     const meld::AdaptiveStepReport rep = solver.advance(lambda, step);
     meld::io::StepRow row;
     row.step = step;
@@ -106,6 +120,7 @@ example::RunResult run(const example::Options& o) {
     row.newton_iterations = rep.iterations();
     row.error_percent = rep.estimated ? rep.eta : std::numeric_limits<double>::quiet_NaN();
     row.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    example::doing("writing the output of step " + std::to_string(step));
     recorder.record(solver, row, rep.adapt.changed);
     example::print_progress(o, recorder.rows().back(), rep, solver);
   }

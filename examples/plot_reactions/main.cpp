@@ -4,6 +4,8 @@
 //   plot_reactions levels.svg "footing, F-bar FE" "settlement" "force" "8^3=run8/reaction.csv" ...
 // Errors (unreadable file, missing column, a value that is not a number) name the file and line.
 
+#include "../common/guard.hpp"
+
 #include <meld/core/error.hpp>
 #include <meld/io/csv.hpp>
 #include <meld/io/svg_plot.hpp>
@@ -35,20 +37,19 @@ int main(int argc, char** argv) {
                  argv[0]);
     return 2;
   }
-  try {
+  return example::guarded(argv[0], [&] {
     meld::io::SvgPlot plot(argv[2], argv[3], argv[4]);
     for (int a = 5; a < argc; ++a) {
       const std::string arg = argv[a];
       const auto eq = arg.find('=');
       if (eq == std::string::npos || eq == 0) meld::raise("'", arg, "': expected NAME=FILE");
+      example::doing("reading '" + arg.substr(eq + 1) + "'");
       auto [x, y] = read_curve(arg.substr(eq + 1));
       plot.add_series(arg.substr(0, eq), std::move(x), std::move(y));
     }
+    example::doing("writing the plot");
     plot.write(argv[1]);
-    std::printf("wrote %s\n", argv[1]);
-  } catch (const meld::Error& e) {
-    std::fprintf(stderr, "error: %s\n", e.what());
-    return 1;
-  }
-  return 0;
+    std::printf("wrote %s\n", meld::detail::printable(argv[1]).c_str());
+    return 0;
+  });
 }
