@@ -8,6 +8,8 @@
 // Run without arguments it builds a perturbed 3D lattice, evaluates at the 2x2x2 Gauss points of
 // its cells and prints a summary with the partition-of-unity and linear-reproduction errors.
 
+#include "../common/guard.hpp"
+
 #include <meld/approx/maxent.hpp>
 #include <meld/approx/mls.hpp>
 #include <meld/approx/support.hpp>
@@ -247,7 +249,19 @@ int run(const Options& o, const meld::PointMatrix<Dim>& X, const meld::PointMatr
     std::printf("  wrote %s and %s\n", (o.output / "shape_functions.csv").string().c_str(),
                 (o.output / "nodes.csv").string().c_str());
   }
-  return failed == 0 ? 0 : 2;
+  if (failed == 0) return 0;
+  // A failure is never silent, --quiet or not: one line on stderr and exit status 1.
+  std::string why;
+  for (auto& [st, n] : sum.statuses)
+    if (st != meld::ShapeStatus::converged)
+      why += meld::detail::cat(why.empty() ? "" : ", ", meld::to_string(st), " ", n);
+  if (sum.inconsistent > 0)
+    why += meld::detail::cat(why.empty() ? "" : ", ", "non-finite despite converged ", sum.inconsistent);
+  example::print_error(
+      "shape_functions",
+      meld::detail::cat(failed, " of ", P.cols(), " points failed (", why, "); their rows in ",
+                        (o.output / "shape_functions.csv").string(), " have no values"));
+  return 1;
 }
 
 template <int Dim, template <int, class> class Family>
@@ -266,17 +280,22 @@ int run_dim(const Options& o, const meld::PointMatrix<Dim>& X, const meld::Point
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
+  return example::guarded("shape_functions", [&] {
     const Options o = parse(argc, argv);
     if (o.nodes_file.empty()) {
       const auto [X, P] = default_input();
+      example::doing("evaluating the shape functions of the default lattice");
       return run_dim<3>(o, X, P);
     }
+    example::doing("reading the nodes");
     const auto nodes = meld::io::read_csv(o.nodes_file, 2, 3);
+    example::doing("reading the points");
     const auto points = meld::io::read_csv(o.points_file, 2, 3);
     if (points.values.cols() != nodes.values.cols())
       meld::raise(o.points_file, ": points have ", points.values.cols(), " coordinates but the nodes in ",
                   o.nodes_file, " have ", nodes.values.cols());
+    example::doing("evaluating the shape functions of " + std::to_string(nodes.values.rows()) + " nodes at " +
+                   std::to_string(points.values.rows()) + " points");
     try {
       if (nodes.values.cols() == 2)
         return run_dim<2>(o, to_points<2>(nodes.values), to_points<2>(points.values));
@@ -285,8 +304,5 @@ int main(int argc, char** argv) {
       // Node ids are data rows in file order, counted from 0.
       meld::raise(o.nodes_file, ": ", e.what(), " (node ids count data rows from 0)");
     }
-  } catch (const meld::Error& e) {
-    std::cerr << "shape_functions: error: " << e.what() << '\n';
-    return 1;
-  }
+  });
 }
