@@ -3,6 +3,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cerrno>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -71,6 +72,34 @@ TEST_CASE("AtomicFile: the target appears only on commit, a previous file surviv
   std::getline(in, text);
   CHECK(text == "first");
   CHECK_FALSE(std::filesystem::exists(dir / "atomic.txt.tmp"));
+}
+
+TEST_CASE(
+    "AtomicFile and OutputFile: a failed write or open says why (issue 17: a full disk said only 'failed')") {
+  if (std::filesystem::exists("/dev/full")) {
+    // /dev/full: every write fails with ENOSPC, as on a full disk.
+    meld::io::OutputFile f("/dev/full");
+    f << std::string(100000, 'x');  // more than the buffer: a write happens here
+    CHECK(f.error() == ENOSPC);
+    CHECK_THROWS_WITH_AS(f.close(), doctest::Contains("writing '/dev/full' failed: No space left on device"),
+                         meld::Error);
+  }
+  const auto dir = std::filesystem::temp_directory_path() / "meld_test_io";
+  std::filesystem::create_directories(dir / "blocked.txt.tmp");  // the temporary's name is taken
+  CHECK_THROWS_WITH_AS(meld::io::AtomicFile(dir / "blocked.txt"),
+                       doctest::Contains("blocked.txt.tmp' for writing: Is a directory"), meld::Error);
+  CHECK_FALSE(std::filesystem::exists(dir / "blocked.txt"));
+  // Everything written arrives: more than one buffer, then commit.
+  const std::string big(200000, 'y');
+  {
+    meld::io::AtomicFile f(dir / "big.txt");
+    f << big << '\n';
+    f.commit();
+  }
+  std::ifstream in(dir / "big.txt");
+  std::string back;
+  std::getline(in, back);
+  CHECK(back == big);
 }
 
 TEST_CASE("read_csv_columns: named columns in the order asked, other columns may be empty") {
