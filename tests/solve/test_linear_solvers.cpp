@@ -10,7 +10,12 @@
 
 #include <doctest/doctest.h>
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <cstdio>
 #include <cstdlib>
+#include <filesystem>
 #include <string>
 #include <utility>
 #include <vector>
@@ -251,6 +256,36 @@ TEST_CASE("LDL^T reports a vanishing pivot that Eigen accepts as a failed factor
 }
 
 #if defined(MELD_HAVE_CHOLMOD)
+TEST_CASE("CHOLMOD: a failed LL^T is a status, and CHOLMOD prints nothing to stdout") {
+  // Issue 17: "CHOLMOD warning: matrix not positive definite" reached stdout under --quiet.
+  Eigen::SparseMatrix<double> D(3, 3);
+  D.insert(0, 0) = 2.0;
+  D.insert(1, 1) = -1.0;
+  D.insert(2, 2) = 3.0;
+  D.makeCompressed();
+  const auto capture = std::filesystem::temp_directory_path() / "meld_test_cholmod_stdout.txt";
+  std::fflush(stdout);
+  const int saved = ::dup(1);
+  REQUIRE(saved >= 0);
+  const int fd = ::open(capture.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0600);
+  REQUIRE(fd >= 0);
+  ::dup2(fd, 1);
+  meld::SolverStatus strict_status{}, fallback_status{};
+  {
+    meld::Cholmod strict({.indefinite_fallback = false});
+    strict_status = strict.factorize(D);
+    meld::Cholmod chol;
+    fallback_status = chol.factorize(D);
+  }
+  std::fflush(stdout);
+  ::dup2(saved, 1);
+  ::close(saved);
+  ::close(fd);
+  CHECK(strict_status == meld::SolverStatus::factorization_failed);
+  CHECK(fallback_status == meld::SolverStatus::ok);
+  CHECK(std::filesystem::file_size(capture) == 0);
+}
+
 TEST_CASE("CHOLMOD: a copy forgets the LDL^T fallback's factorisation and keeps whether to use it") {
   // diag(2, -1, 3): indefinite, so LL^T fails and LDL^T takes over.
   Eigen::SparseMatrix<double> D(3, 3);

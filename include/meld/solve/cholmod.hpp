@@ -47,6 +47,7 @@ class Cholmod : public detail::DirectSolver<
   friend DirectSolver;
   static bool use_fallback(const Params& p) { return p.indefinite_fallback; }
   static void configure(Engine& s, const Params& p) {
+    quiet(s.cholmod());
     if (p.try_metis) {
       // CHOLMOD keeps the ordering with the smallest factor; a method it was built without fails
       // and is skipped.
@@ -55,6 +56,13 @@ class Cholmod : public detail::DirectSolver<
       s.cholmod().method[1].ordering = CHOLMOD_METIS;
     }
   }
+  template <class F>
+  static void configure_fallback(F& s, const Params&) {
+    quiet(s.cholmod());
+  }
+  // CHOLMOD prints its warnings ("matrix not positive definite") to stdout by default; a failure
+  // is a status here, and a library prints nothing.
+  static void quiet(cholmod_common& c) { c.print = 0; }
 };
 
 static_assert(LinearSolver<Cholmod>);

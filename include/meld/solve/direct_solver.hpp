@@ -75,7 +75,8 @@ struct NoParams {};
 /// Customisation points, static members of `Derived` that hide the defaults here (declare
 /// `friend Base;` when they are private):
 /// - `static void configure(Engine&, const Params&)`: apply the Params to the engine (at
-///   construction and assignment).
+///   construction and assignment); `static void configure_fallback(F&, const Params&)` the same
+///   for the Fallback `F`.
 /// - `static SolverStatus factorization_status(const Engine&)`: the status of the factorisation
 ///   just computed (default: `info_status`, the engine's `info()`; SimplicialLDLT adds a test for
 ///   zero pivots, a backend may tell a lack of memory from a singular matrix).
@@ -94,7 +95,7 @@ class DirectSolver {
   using Params = P;
 
   DirectSolver() : DirectSolver(Params{}) {}
-  explicit DirectSolver(const Params& p) : p_(p) { Derived::configure(s_, p_); }
+  explicit DirectSolver(const Params& p) : p_(p) { configure_all(); }
   DirectSolver(const DirectSolver& o) : DirectSolver(o.p_) {}
   DirectSolver& operator=(const DirectSolver& o) {
     p_ = o.p_;
@@ -102,7 +103,7 @@ class DirectSolver {
     if constexpr (has_fallback) fallback_.key = {};
     factored_ = false;
     in_fallback_ = false;
-    Derived::configure(s_, p_);
+    configure_all();
     return *this;
   }
   ~DirectSolver() = default;
@@ -151,6 +152,8 @@ class DirectSolver {
 
   // The defaults of the customisation points.
   static void configure(Engine&, const Params&) {}
+  template <class F>
+  static void configure_fallback(F&, const Params&) {}
   static SolverStatus factorization_status(const Engine& s) { return info_status(s); }
   static bool use_fallback(const Params&) { return true; }
   static constexpr SolverStatus failed_solve = SolverStatus::factorization_failed;
@@ -162,6 +165,10 @@ class DirectSolver {
   }
 
  private:
+  void configure_all() {
+    Derived::configure(s_, p_);
+    if constexpr (has_fallback) Derived::configure_fallback(fallback_.solver, p_);
+  }
   int blas_threads() const {
     if constexpr (requires(const Params& q) { q.blas_threads; })
       return p_.blas_threads;
