@@ -209,6 +209,39 @@ TEST_CASE("mesh validation names the element or node that is wrong") {
   }
 }
 
+TEST_CASE("mesh validation is scale-aware: a good cube is good at any scale, an overflowing det J says so") {
+  const meld::Mesh<3> unit = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(1, 1, 1), {2, 1, 1});
+  for (const double scale : {1e-100, 1e-30, 1.0, 1e30, 1e100}) {
+    CAPTURE(scale);
+    auto m = unit;
+    m.nodes *= scale;
+    CHECK_NOTHROW(m.validate());
+  }
+  // Issue 17: a cube scaled by 1e110 was "degenerate with det J = inf". Its shape is fine; det J
+  // (h^3 / 8 = 1.25e329) is beyond double precision, and the message says that.
+  auto big = unit;
+  big.nodes *= 1e110;
+  CHECK_THROWS_WITH_AS(big.validate(),
+                       doctest::Contains("element 0: det J = inf at its centre overflows double precision"),
+                       meld::Error);
+  auto tiny = unit;
+  tiny.nodes *= 1e-110;
+  CHECK_THROWS_WITH_AS(tiny.validate(), doctest::Contains("underflows double precision"), meld::Error);
+  // Corners whose distance is not a double.
+  auto huge = unit;
+  huge.nodes *= 1e300;
+  huge.nodes.row(0) *= -1.0;
+  huge.nodes.row(0).array() += 1e308;
+  CHECK_THROWS_AS(huge.validate(), meld::Error);
+  // Inverted stays inverted at any scale.
+  for (const double scale : {1e-100, 1.0, 1e100}) {
+    auto m = unit;
+    m.nodes *= scale;
+    std::swap_ranges(m.cells[0].begin(), m.cells[0].begin() + 4, m.cells[0].begin() + 4);  // mirror in z
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("element 0 is inverted"), meld::Error);
+  }
+}
+
 TEST_CASE("Gmsh 4.1 reader: hexahedra, physical groups as node, face and cell sets") {
   const auto p = write_file("two_hexes.msh", two_hexes);
   const auto m = meld::read_gmsh<3>(p);

@@ -164,23 +164,39 @@ void Mesh<Dim, Cell>::validate(double coincidence_tolerance) const {
         raise("elements ", cell_id(keys[i - 1].second), " and ", cell_id(keys[i].second),
               " are duplicates (same nodes)");
   }
-  // Geometry: det J > 0 at every corner and the centre, relative to the cell's size.
+  // Geometry: det J > 0 at every corner and the centre, relative to the cell's size h: the test
+  // runs on the corners scaled to unit size, so it means the same at 1e-150 and at 1e150. Then
+  // det J itself, which scales as h^Dim, must be a normal double, or every integral over the cell
+  // would be infinite or zero.
   const Vec<Dim> centre = reference_centre<Cell>();
   for (Index e = 0; e < num_cells(); ++e) {
     const auto Xe = cell_coordinates(e);
     double size = 0.0;
-    for (int a = 1; a < Cell::num_corners; ++a) size = std::max(size, (Xe.col(a) - Xe.col(0)).norm());
-    const double ref = std::pow(size / 2.0, Dim);  // det J of a cube of that size
+    for (int a = 1; a < Cell::num_corners; ++a) size = std::max(size, (Xe.col(a) - Xe.col(0)).stableNorm());
+    if (!std::isfinite(size))
+      raise("element ", cell_id(e),
+            ": its corners are too far apart for double precision (coordinates up to ",
+            Xe.cwiseAbs().maxCoeff(), "); scale the coordinates");
+    if (!(size > 0.0)) raise("element ", cell_id(e), " is degenerate: all its corners are at one point");
+    const auto Xs = ((Xe.colwise() - Xe.col(0)) / size).eval();
+    const double ref = std::pow(0.5, Dim);  // det J of a cube of unit size
     auto check = [&](const Vec<Dim>& xi, const char* where, int corner) {
-      const double detJ = jacobian_determinant<Dim, Cell>(Xe, xi);
-      if (!(detJ > 1e-10 * ref)) {
-        const bool inverted = detJ < -1e-10 * ref;
+      const double rel = jacobian_determinant<Dim, Cell>(Xs, xi);  // det J / h^Dim
+      if (!(rel > 1e-10 * ref)) {
+        const bool inverted = rel < -1e-10 * ref;
         if (corner >= 0)
-          raise("element ", cell_id(e), " is ", inverted ? "inverted" : "degenerate", ": det J = ", detJ,
-                " at ", where, " ", corner, " (expected > 0; check the corner order and the geometry)");
-        raise("element ", cell_id(e), " is ", inverted ? "inverted" : "degenerate", ": det J = ", detJ,
-              " at its ", where, " (expected > 0)");
+          raise("element ", cell_id(e), " is ", inverted ? "inverted" : "degenerate", ": det J / h^", Dim,
+                " = ", rel, " at ", where, " ", corner, ", h = ", size,
+                " the cell's size (expected > 0; check the corner order and the geometry)");
+        raise("element ", cell_id(e), " is ", inverted ? "inverted" : "degenerate", ": det J / h^", Dim,
+              " = ", rel, " at its ", where, ", h = ", size, " the cell's size (expected > 0)");
       }
+      const double detJ = jacobian_determinant<Dim, Cell>(Xe, xi);
+      if (!std::isnormal(detJ))
+        raise("element ", cell_id(e), ": det J = ", detJ, " at its ", where, corner >= 0 ? " " : "",
+              corner >= 0 ? std::to_string(corner) : std::string(), " ",
+              std::isinf(detJ) ? "overflows" : "underflows", " double precision (cell size h = ", size,
+              ", det J about h^", Dim, "); scale the coordinates");
     };
     check(centre, "centre", -1);
     for (int a = 0; a < Cell::num_corners; ++a) check(reference_point<Cell>(a), "corner", a);
@@ -188,7 +204,7 @@ void Mesh<Dim, Cell>::validate(double coincidence_tolerance) const {
   // Coincident nodes.
   {
     const Vec<Dim> lo = nodes.rowwise().minCoeff(), hi = nodes.rowwise().maxCoeff();
-    const double tol = coincidence_tolerance * std::max((hi - lo).norm(), 1e-300);
+    const double tol = coincidence_tolerance * std::max((hi - lo).stableNorm(), 1e-300);
     KdTree<Dim> tree(nodes);
     std::vector<Neighbour> hits;
     for (Index i = 0; i < n; ++i) {
