@@ -1,0 +1,95 @@
+# Command-line tests of the examples (issue 17, items 2 and 5): every abort the issue found is now
+# exit status 1 with exactly one line on stderr, input echoed escaped, system errors with their
+# reason. Each runs run_cli.cmake; `ctest -L cli` selects them.
+if(NOT MELD_BUILD_TESTS)
+  return()
+endif()
+set(cli_script ${CMAKE_CURRENT_SOURCE_DIR}/run_cli.cmake)
+set(cli_inputs ${CMAKE_CURRENT_SOURCE_DIR}/inputs)
+set(cli_work ${CMAKE_CURRENT_BINARY_DIR}/work)
+file(MAKE_DIRECTORY ${cli_work})
+file(TOUCH ${cli_work}/a_file)
+
+# meld_cli_test(NAME <name> PROGRAM <target> ARGS <a|b|c> | SHELL <line>, STDERR <regex> [STDOUT_ANY])
+function(meld_cli_test)
+  cmake_parse_arguments(T "STDOUT_ANY" "NAME;PROGRAM;ARGS;SHELL;STDERR;BIG_CSV" "" ${ARGN})
+  set(defs -DSTDERR=${T_STDERR})
+  if(T_SHELL)
+    list(APPEND defs "-DSHELL=${T_SHELL}")
+  else()
+    list(APPEND defs -DPROGRAM=$<TARGET_FILE:${T_PROGRAM}> "-DARGS=${T_ARGS}")
+  endif()
+  if(T_STDOUT_ANY)
+    list(APPEND defs -DSTDOUT_ANY=ON)
+  endif()
+  if(T_BIG_CSV)
+    list(APPEND defs -DBIG_CSV=${T_BIG_CSV})
+  endif()
+  add_test(NAME "cli: ${T_NAME}" COMMAND ${CMAKE_COMMAND} ${defs} -P ${cli_script} WORKING_DIRECTORY ${cli_work})
+  set_tests_properties("cli: ${T_NAME}" PROPERTIES LABELS cli ENVIRONMENT "OMP_NUM_THREADS=1")
+endfunction()
+
+set(plate $<TARGET_FILE:plate_with_hole>)
+set(footing $<TARGET_FILE:footing_vertical_cut>)
+set(shapes $<TARGET_FILE:shape_functions>)
+set(quick "--steps|1|--no-vtu|--quiet")
+
+# Item 2: --output that cannot be a directory.
+meld_cli_test(NAME "plate --output an existing file" PROGRAM plate_with_hole ARGS "${quick}|--output|a_file"
+              STDERR "output directory 'a_file' cannot be created: Not a directory")
+meld_cli_test(NAME "plate --output ''" SHELL "${plate} --steps 1 --no-vtu --quiet --output ''"
+              STDERR "output directory '' cannot be created")
+meld_cli_test(NAME "plate --output under /proc" PROGRAM plate_with_hole ARGS "${quick}|--output|/proc/meld/out"
+              STDERR "output directory '/proc/meld/out' cannot be created")
+meld_cli_test(NAME "plate --output /dev/null" PROGRAM plate_with_hole ARGS "${quick}|--output|/dev/null"
+              STDERR "output directory '/dev/null' cannot be created: Not a directory")
+meld_cli_test(NAME "shape_functions --output an existing file" PROGRAM shape_functions
+              ARGS "--quiet|--output|a_file" STDERR "a_file.*Not a directory")
+# Item 2: header counts of a discretisation file, endless input, a directory as input.
+meld_cli_test(NAME "plate --discretisation claiming 1e12 nodes" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--discretisation|${cli_inputs}/many_nodes.txt"
+              STDERR "many_nodes.txt:3: 1000000000000 nodes announced, but the 6 bytes left")
+meld_cli_test(NAME "footing --discretisation of 57 bytes claiming 4e7 cells" PROGRAM footing_vertical_cut
+              ARGS "${quick}|--output|out|--discretisation|${cli_inputs}/many_cells.txt"
+              STDERR "many_cells.txt:5: 40000000 cells announced")
+meld_cli_test(NAME "plate --discretisation with a negative count" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--discretisation|${cli_inputs}/negative_count.txt"
+              STDERR "negative_count.txt:5: expected a non-negative number of cells")
+meld_cli_test(NAME "plate --discretisation /dev/zero" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--discretisation|/dev/zero" STDERR "/dev/zero:1: line longer than")
+meld_cli_test(NAME "plate --discretisation a directory" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--discretisation|/" STDERR "cannot open discretisation file '/': Is a directory")
+meld_cli_test(NAME "shape_functions --nodes /dev/zero" PROGRAM shape_functions
+              ARGS "--quiet|--output|out|--nodes|/dev/zero|--points|/dev/zero" STDERR "/dev/zero:1: line longer than")
+meld_cli_test(NAME "plot_reactions of /dev/zero" PROGRAM plot_reactions ARGS "out/p.svg|t|x|y|run=/dev/zero"
+              STDERR "/dev/zero:1: line longer than")
+# Item 5: input echoed escaped; a mesh whose det J overflows says so.
+meld_cli_test(NAME "plate --solver with a terminal escape sequence" PROGRAM plate_with_hole
+              ARGS "${quick}|--solver|<ESC>cred" STDERR "unknown linear solver '\\\\x1bcred'")
+meld_cli_test(NAME "shape_functions: a CSV field with an escape sequence" PROGRAM shape_functions
+              ARGS "--quiet|--output|out|--nodes|${cli_inputs}/escape.csv|--points|${cli_inputs}/escape.csv"
+              STDERR "escape.csv:2: field 2 \\('\\\\x1b.0.pwned\\\\x07'\\) is not a number")
+meld_cli_test(NAME "plate --discretisation of a cube scaled by 1e110" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--discretisation|${cli_inputs}/cube_1e110.txt"
+              STDERR "cube_1e110.txt: element 1: det J = inf at its centre overflows double precision")
+# Item 5: points that fail are reported under --quiet, exit status 1.
+meld_cli_test(NAME "shape_functions --quiet with points outside the hull" PROGRAM shape_functions
+              ARGS "--quiet|--output|out|--nodes|${cli_inputs}/square.csv|--points|${cli_inputs}/outside.csv"
+              STDERR "shape_functions: error: 1 of 2 points failed \\(.*\\)")
+
+# Items 2 and 5 under resource limits (ulimit: not with the sanitizers, whose shadow memory
+# needs the address space).
+if(NOT MELD_SANITIZE)
+  # Sizes the option parser accepts but memory cannot hold, refused up front (4 GB of address space).
+  meld_cli_test(NAME "plate --refine 4" SHELL "ulimit -v 4000000 && exec ${plate} --refine 4 --steps 1 --quiet --output out"
+                STDERR "--refine 4: a mesh of 686433 nodes needs an estimated .* GB or more")
+  meld_cli_test(NAME "footing --divisions 128" SHELL "ulimit -v 4000000 && exec ${footing} --divisions 128 --steps 1 --quiet --output out"
+                STDERR "--divisions 128: a mesh of 2146689 nodes needs an estimated .* GB or more")
+  # Running out of memory is one line naming what the program was doing.
+  meld_cli_test(NAME "shape_functions out of memory" BIG_CSV ${cli_work}/big.csv
+                SHELL "ulimit -v 24000 && exec ${shapes} --quiet --output out --nodes big.csv --points big.csv"
+                STDERR "shape_functions: error: out of memory while reading the nodes")
+  # A write that fails (a file-size limit, as a full disk) carries the system's reason.
+  meld_cli_test(NAME "shape_functions: a failed write says why" SHELL "trap '' XFSZ && ulimit -f 0 && exec ${shapes} --quiet --output out_full"
+                STDERR "writing '.*nodes.csv.tmp' failed: File too large")
+endif()
