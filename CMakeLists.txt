@@ -26,6 +26,10 @@ option(MELD_ENABLE_CHOLMOD "Offer the CHOLMOD linear solver (SuiteSparse) where 
 option(MELD_ENABLE_UMFPACK "Offer the UMFPACK linear solver (SuiteSparse) where it is found" ON)
 option(MELD_ENABLE_PETSC "Offer the PETSc linear solver (MUMPS, GAMG, BoomerAMG; needs MPI) where it is found" ON)
 option(MELD_SANITIZE "Build tests/examples with AddressSanitizer + UndefinedBehaviorSanitizer" OFF)
+option(MELD_BUILD_FUZZERS "Build the libFuzzer targets of tests/fuzz (clang; -fsanitize=fuzzer,address,undefined)" OFF)
+if(MELD_BUILD_FUZZERS AND NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  message(FATAL_ERROR "MELD_BUILD_FUZZERS needs clang (libFuzzer), e.g. -DCMAKE_CXX_COMPILER=clang++-14")
+endif()
 
 # --- dependencies -------------------------------------------------------------------------------
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)

@@ -42,6 +42,7 @@ if(TARGET meld::petsc)
                          PROPERTIES LABELS petsc ENVIRONMENT OMPI_MCA_mpi_yield_when_idle=1)
 endif()
 
+add_subdirectory(fuzz)
 add_subdirectory(failtest)
 add_subdirectory(headers)
 # The optional headers (solve/cholmod.hpp, solve/umfpack.hpp, solve/petsc.hpp) compile on their own with their backends.
