@@ -866,6 +866,19 @@ TEST_CASE_TEMPLATE("any finite scale terminates with the cells of scale 1: cloud
   }
 }
 
+TEST_CASE("nodes 1e-200 apart in a cloud 1e-20 wide are coincident, and the search ends") {
+  // Found by fuzzing (tests/fuzz/corpus/shape_pipeline/finding1_voronoi_hang_underflow.csv): scaled
+  // to the cloud, the squared distances between the fine nodes still underflow to 0, the search
+  // radius started at 0 and never grew. A 4 x 4 lattice of spacing 1e-200 with one node moved to
+  // x = 2e-20.
+  PointMatrix<2> P(2, 16);
+  for (int i = 0; i < 4; ++i)
+    for (int j = 0; j < 4; ++j) P.col(4 * i + j) = meld::Vec<2>(i * 1e-200, j * 1e-200);
+  P.col(11) = meld::Vec<2>(2e-20, 0.0);
+  const KdTree<2> tree(P);
+  CHECK_THROWS_WITH_AS(meld::voronoi(tree, Box<2>::around(P)), doctest::Contains("coincide"), meld::Error);
+}
+
 TEST_CASE("a power-of-two scale gives the cells of scale 1 to the last bit") {
   const auto P = random_cloud<3>(200, 43);
   const auto ref = meld::voronoi(KdTree<3>(P), Box<3>{});

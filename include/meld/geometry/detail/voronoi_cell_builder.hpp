@@ -180,23 +180,31 @@ class VoronoiCellBuilder {
       }
       return end == fresh_.end() ? kExhausted : kStopped;
     };
-    gather(candidates, 0.0, rho2);
-    if (!fresh_.empty()) {
+    // A gathered node closer than tc is coincident with X_I, whichever round gathered it.
+    auto clash = [&]() {
+      if (fresh_.empty()) return false;
       const auto nearest = std::min_element(fresh_.begin(), fresh_.end(), by_distance);
-      if (nearest->dist2 < tc * tc) {
-        clash_ = *nearest;
-        return Outcome::kCoincident;
-      }
-    }
+      if (!(nearest->dist2 < tc * tc)) return false;
+      clash_ = *nearest;
+      return true;
+    };
+    gather(candidates, 0.0, rho2);
+    if (clash()) return Outcome::kCoincident;
     Status status = clip_all();
-    // Everything closer than sqrt(covered2) is done; grow until the security ball is inside.
+    // Everything closer than sqrt(covered2) is done; grow until the security ball is inside. Each
+    // round reaches at least 2 tc (and the smallest normal double) further: rho2 is 0 when the
+    // squared distances to the nearest nodes underflow (nodes 1e-200 apart in a cloud 1e-20 wide,
+    // found by fuzzing), and growing 0 by a factor never ended.
+    constexpr double inf = std::numeric_limits<double>::infinity();
+    const double floor2 = std::max(4.0 * tc * tc, std::numeric_limits<double>::min());
     double covered2 = rho2;
-    while (status == kExhausted && 4.0 * R2 >= covered2) {
+    while (status == kExhausted && 4.0 * R2 >= covered2 && covered2 < inf) {
       const double r2 =
-          std::max(std::min(4.0 * R2 * (1.0 + 1e-9), kRadiusGrowth2 * covered2), covered2 * 1.0625);
+          std::max({std::min(4.0 * R2 * (1.0 + 1e-9), kRadiusGrowth2 * covered2), covered2 * 1.0625, floor2});
       tree_.radius_query(x, std::sqrt(r2), hits_);
       const double next2 = r2 * (1.0 - 1e-12);  // the query is strict and rounds its own way
       gather(hits_, covered2, next2);
+      if (clash()) return Outcome::kCoincident;
       status = clip_all();
       covered2 = next2;
     }
