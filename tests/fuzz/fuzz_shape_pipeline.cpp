@@ -24,7 +24,8 @@
 namespace {
 
 // The consistency conditions of a converged result at x (largest-component norms, R the largest
-// distance from x to a support node of non-zero N). Max-ent on a hull face reproduces the face's
+// distance from x to a support node: every node of a support has a non-zero weight, as in the
+// library's own check). Max-ent on a hull face reproduces the face's
 // projector instead of I, so for it only the partition of unity and the reproduction of x are
 // required here.
 template <int Dim>
@@ -32,8 +33,7 @@ bool consistent(const meld::Vec<Dim>& x, const meld::Support<Dim>& s, const meld
                 bool full) {
   if (!v.N().allFinite() || !v.dN().allFinite()) return false;
   double R = 0.0;
-  for (int a = 0; a < s.n; ++a)
-    if (v.N()[a] != 0.0) R = std::max(R, (s.X().col(a) - x).template lpNorm<Eigen::Infinity>());
+  for (int a = 0; a < s.n; ++a) R = std::max(R, (s.X().col(a) - x).template lpNorm<Eigen::Infinity>());
   const double tol = 10.0 * meld::shape_consistency_tolerance;
   if (std::abs(v.N().sum() - 1.0) > tol) return false;
   const meld::Vec<Dim> lin = (s.X().colwise() - x) * v.N();
