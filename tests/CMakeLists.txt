@@ -71,6 +71,7 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE)
   endforeach()
 endif()
 
+add_subdirectory(fuzz)
 add_subdirectory(failtest)
 add_subdirectory(headers)
 # The optional headers (solve/cholmod.hpp, solve/umfpack.hpp, solve/petsc.hpp) compile on their own with their backends.

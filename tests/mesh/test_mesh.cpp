@@ -12,8 +12,10 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <optional>
 #include <random>
 #include <set>
+#include <sstream>
 
 namespace {
 
@@ -207,6 +209,39 @@ TEST_CASE("mesh validation names the element or node that is wrong") {
   }
 }
 
+TEST_CASE("mesh validation is scale-aware: a good cube is good at any scale, an overflowing det J says so") {
+  const meld::Mesh<3> unit = meld::box_mesh<3>(meld::Vec<3>(0, 0, 0), meld::Vec<3>(1, 1, 1), {2, 1, 1});
+  for (const double scale : {1e-100, 1e-30, 1.0, 1e30, 1e100}) {
+    CAPTURE(scale);
+    auto m = unit;
+    m.nodes *= scale;
+    CHECK_NOTHROW(m.validate());
+  }
+  // Issue 17: a cube scaled by 1e110 was "degenerate with det J = inf". Its shape is fine; det J
+  // (h^3 / 8 = 1.25e329) is beyond double precision, and the message says that.
+  auto big = unit;
+  big.nodes *= 1e110;
+  CHECK_THROWS_WITH_AS(big.validate(),
+                       doctest::Contains("element 0: det J = inf at its centre overflows double precision"),
+                       meld::Error);
+  auto tiny = unit;
+  tiny.nodes *= 1e-110;
+  CHECK_THROWS_WITH_AS(tiny.validate(), doctest::Contains("underflows double precision"), meld::Error);
+  // Corners whose distance is not a double.
+  auto huge = unit;
+  huge.nodes *= 1e300;
+  huge.nodes.row(0) *= -1.0;
+  huge.nodes.row(0).array() += 1e308;
+  CHECK_THROWS_AS(huge.validate(), meld::Error);
+  // Inverted stays inverted at any scale.
+  for (const double scale : {1e-100, 1.0, 1e100}) {
+    auto m = unit;
+    m.nodes *= scale;
+    std::swap_ranges(m.cells[0].begin(), m.cells[0].begin() + 4, m.cells[0].begin() + 4);  // mirror in z
+    CHECK_THROWS_WITH_AS(m.validate(), doctest::Contains("element 0 is inverted"), meld::Error);
+  }
+}
+
 TEST_CASE("Gmsh 4.1 reader: hexahedra, physical groups as node, face and cell sets") {
   const auto p = write_file("two_hexes.msh", two_hexes);
   const auto m = meld::read_gmsh<3>(p);
@@ -248,6 +283,35 @@ TEST_CASE("Gmsh reader: malformed files raise meld::Error with the file line") {
   fails_with("face.msh", replaced("20 1 4 10 7", "20 1 5 11 7"), "is not a face of any hexahedron");
   fails_with("notgmsh.msh", "hello world\n", "notgmsh.msh:1: expected a section");
   CHECK_THROWS_WITH_AS(meld::read_gmsh<3>("/nonexistent.msh"), doctest::Contains("cannot open"), meld::Error);
+}
+
+TEST_CASE(
+    "Gmsh reader: counts beyond the file, negative counts and endless lines are errors, not allocations") {
+  std::string text = two_hexes;
+  auto replaced = [&](const std::string& from, const std::string& to) {
+    std::string t = text;
+    const auto pos = t.find(from);
+    REQUIRE(pos != std::string::npos);
+    return t.replace(pos, from.size(), to);
+  };
+  // Issue 17: the $Nodes counts were allocation sizes (1e12 nodes: bad_alloc; -1: length_error).
+  auto fails_with = [&](const std::string& name, const std::string& content, const std::string& what) {
+    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(write_file(name, content)), doctest::Contains(what.c_str()),
+                         meld::Error);
+  };
+  const std::string many_nodes = replaced("$Nodes\n1 12 1 12\n", "$Nodes\n1 1000000000000 1 12\n");
+  fails_with("many_nodes.msh", many_nodes, "many_nodes.msh:17: 1000000000000 nodes announced, but the");
+  fails_with("many_in_block.msh", replaced("\n3 1 0 12\n", "\n3 1 0 1000000000000\n"),
+             "many_in_block.msh:18: 1000000000000 nodes announced");
+  fails_with("negative_block.msh", replaced("\n3 1 0 12\n", "\n3 1 0 -1\n"),
+             "negative_block.msh:18: a negative number of nodes (-1)");
+  if (std::filesystem::exists("/dev/zero"))
+    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>("/dev/zero"), doctest::Contains("/dev/zero:1: line longer than"),
+                         meld::Error);
+  // From a stream of unknown size the node records are read as they come.
+  std::istringstream unsized(many_nodes);
+  CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(unsized, "pipe", std::nullopt),
+                       doctest::Contains("the $Nodes header announced"), meld::Error);
 }
 
 TEST_CASE("mesh validation rejects overlapping cells with distinct nodes, naming both") {
