@@ -23,8 +23,8 @@
 #include <meld/core/config.hpp>
 #include <meld/core/dof_layout.hpp>
 #include <meld/core/error.hpp>
-#include <meld/core/material_response.hpp>
 #include <meld/core/line_reader.hpp>
+#include <meld/core/material_response.hpp>
 #include <meld/core/memory.hpp>
 #include <meld/core/shape_values.hpp>
 #include <meld/core/solver_status.hpp>
@@ -85,6 +85,6 @@
 #endif
 
 #if defined(MELD_HAVE_PETSC)
-#include <meld/solve/petsc.hpp>
 #include <meld/parallel/mpi_collective.hpp>
+#include <meld/solve/petsc.hpp>
 #endif
