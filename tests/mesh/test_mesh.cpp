@@ -95,6 +95,20 @@ $Elements
 $EndElements
 )";
 
+// two_hexes with the first occurrence of `from` replaced by `to`.
+std::string two_hexes_with(const std::string& from, const std::string& to) {
+  std::string t = two_hexes;
+  const auto pos = t.find(from);
+  REQUIRE(pos != std::string::npos);
+  return t.replace(pos, from.size(), to);
+}
+
+// Reading `content`, written to the file `name`, raises meld::Error with `what` in its message.
+void gmsh_fails_with(const std::string& name, const std::string& content, const std::string& what) {
+  CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(write_file(name, content)), doctest::Contains(what.c_str()),
+                       meld::Error);
+}
+
 }  // namespace
 
 TEST_CASE("box mesh: counts, face sets, volume, validation") {
@@ -259,17 +273,9 @@ TEST_CASE("Gmsh 4.1 reader: hexahedra, physical groups as node, face and cell se
 }
 
 TEST_CASE("Gmsh reader: malformed files raise meld::Error with the file line") {
-  std::string text = two_hexes;
-  auto replaced = [&](const std::string& from, const std::string& to) {
-    std::string t = text;
-    const auto pos = t.find(from);
-    REQUIRE(pos != std::string::npos);
-    return t.replace(pos, from.size(), to);
-  };
-  auto fails_with = [&](const std::string& name, const std::string& content, const std::string& what) {
-    const auto p = write_file(name, content);
-    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(p), doctest::Contains(what.c_str()), meld::Error);
-  };
+  const std::string text = two_hexes;
+  const auto replaced = two_hexes_with;
+  const auto fails_with = gmsh_fails_with;
   fails_with("bad_number.msh", replaced("1 1 0\n2 1 0", "1 1 0\n2 x 0"),
              "bad_number.msh:36: expected a node coordinate");
   fails_with("dangling.msh", replaced("10 1 2 5 4", "10 1 2 55 4"), "element 10 refers to node 55");
@@ -287,18 +293,9 @@ TEST_CASE("Gmsh reader: malformed files raise meld::Error with the file line") {
 
 TEST_CASE(
     "Gmsh reader: counts beyond the file, negative counts and endless lines are errors, not allocations") {
-  std::string text = two_hexes;
-  auto replaced = [&](const std::string& from, const std::string& to) {
-    std::string t = text;
-    const auto pos = t.find(from);
-    REQUIRE(pos != std::string::npos);
-    return t.replace(pos, from.size(), to);
-  };
+  const auto replaced = two_hexes_with;
+  const auto fails_with = gmsh_fails_with;
   // Issue 17: the $Nodes counts were allocation sizes (1e12 nodes: bad_alloc; -1: length_error).
-  auto fails_with = [&](const std::string& name, const std::string& content, const std::string& what) {
-    CHECK_THROWS_WITH_AS(meld::read_gmsh<3>(write_file(name, content)), doctest::Contains(what.c_str()),
-                         meld::Error);
-  };
   const std::string many_nodes = replaced("$Nodes\n1 12 1 12\n", "$Nodes\n1 1000000000000 1 12\n");
   fails_with("many_nodes.msh", many_nodes, "many_nodes.msh:17: 1000000000000 nodes announced, but the");
   fails_with("many_in_block.msh", replaced("\n3 1 0 12\n", "\n3 1 0 1000000000000\n"),
