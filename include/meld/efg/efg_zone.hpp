@@ -162,6 +162,18 @@ struct EfgPointFailure {
   int n = 0;
   double detJ = 1.0;
   Vec<Dim> position() const { return Eigen::Map<const Vec<Dim>>(x.data()); }
+  /// The failure of point `point` of cell `c` at `at` (`point` -1: a boundary point of the cell).
+  static EfgPointFailure of(Index c, Index point, const Vec<Dim>& at, ShapeStatus st, int n,
+                            double detJ = 1.0) {
+    EfgPointFailure f;
+    f.cell = c;
+    f.point = point;
+    for (int d = 0; d < Dim; ++d) f.x[static_cast<std::size_t>(d)] = at[d];
+    f.status = st;
+    f.n = n;
+    f.detJ = detJ;
+    return f;
+  }
 };
 
 /// The failures of every process, `mine` the ones of this process (those with `cell >= 0`), in
@@ -230,16 +242,6 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
   std::vector<Reach> reach(cells.size());
   using Failure = detail::EfgPointFailure<Dim>;
   std::vector<Failure> failures(cells.size());
-  const auto failure = [](Index c, std::size_t q, const Vec<Dim>& x, ShapeStatus st, int n, double detJ) {
-    Failure f;
-    f.cell = c;
-    f.point = static_cast<Index>(q);
-    for (int d = 0; d < Dim; ++d) f.x[static_cast<std::size_t>(d)] = x[d];
-    f.status = st;
-    f.n = n;
-    f.detJ = detJ;
-    return f;
-  };
   const auto restore_and_raise = [&](const Failure& f) {
     table.resize(p0, e0);
     if (!(f.detJ > 0.0))
@@ -271,7 +273,8 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
           const double detJ = J.determinant();
           const Vec<Dim> x = Xe * Nr[q];
           if (!(detJ > 0.0)) {
-            failures[static_cast<std::size_t>(k)] = failure(c, q, x, ShapeStatus::singular, 0, detJ);
+            failures[static_cast<std::size_t>(k)] =
+                Failure::of(c, static_cast<Index>(q), x, ShapeStatus::singular, 0, detJ);
             break;
           }
           table.weight[p + q] = rule.weights[q] * detJ;
@@ -318,7 +321,7 @@ void add_efg_points(const Mesh<Dim, Cell>& mesh, EfgZone<Dim>& zone, const Famil
           zone.gather(ids, bits.data() + q * nw, s);
           const auto st = family.evaluate(x, s.X(), s.d(), v);
           if (st != ShapeStatus::converged) {
-            failures[static_cast<std::size_t>(k)] = failure(c, q, x, st, s.n, 1.0);
+            failures[static_cast<std::size_t>(k)] = Failure::of(c, static_cast<Index>(q), x, st, s.n);
             break;
           }
           const Index off = table.offset[p + q];
@@ -437,14 +440,6 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     raise("apply_vci: ", mine->size(), " cell flags for ", mesh.num_cells(), " cells");
   std::vector<detail::EfgPointFailure<Dim>> widen;
   detail::EfgPointFailure<Dim> fatal;
-  const auto failure = [](Index c, const Vec<Dim>& x, ShapeStatus st, int n) {
-    detail::EfgPointFailure<Dim> f;
-    f.cell = c;
-    for (int d = 0; d < Dim; ++d) f.x[static_cast<std::size_t>(d)] = x[d];
-    f.status = st;
-    f.n = n;
-    return f;
-  };
   const Index nn = mesh.num_nodes();
   PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
   Eigen::VectorXd m = Eigen::VectorXd::Zero(nn);
@@ -528,11 +523,11 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
           (st == ShapeStatus::outside_hull || st == ShapeStatus::too_few_nodes ||
            st == ShapeStatus::singular)) {
         zone.widen_to_reach(mesh, own.cell, fq.x[q]);
-        widen.push_back(failure(own.cell, fq.x[q], st, s.n));
+        widen.push_back(detail::EfgPointFailure<Dim>::of(own.cell, -1, fq.x[q], st, s.n));
         continue;
       }
       if (st != ShapeStatus::converged) {
-        fatal = failure(own.cell, fq.x[q], st, s.n);
+        fatal = detail::EfgPointFailure<Dim>::of(own.cell, -1, fq.x[q], st, s.n);
         break;
       }
       for (int a = 0; a < s.n; ++a) b.col(s.nodes[static_cast<std::size_t>(a)]) += v.N()[a] * fq.area[q];
