@@ -160,6 +160,47 @@ TEST_CASE(
   }
 }
 
+TEST_CASE("adaptive: the marked cells are those over the permissible error, the largest error first") {
+  // The harmonic field of the test above on a distorted mesh, half FE and half EFG, with a small
+  // permissible error so that many cells are marked: a node budget spent in this order goes where
+  // the error is largest (meld::refine_cells takes the cells in the order given).
+  const double a = 1e-3;
+  const auto mesh = distorted_box<2>({8, 8}, 11);
+  auto estimate = [&](double eta_bar) {
+    Elastic<2>::Params p{.material = {.E = 100.0, .nu = 0.3}};
+    p.adapt.error.eta_bar = eta_bar;
+    Elastic<2> s(mesh, p);
+    std::vector<Index> left;
+    for (Index c = 0; c < mesh.num_cells(); ++c)
+      if (mesh.cell_coordinates(c).row(0).mean() < 0.5) left.push_back(c);
+    s.convert_to_efg(left);
+    s.prescribe("boundary", 0,
+                [a](double l, const Vec<2>& X) { return l * a * (X[0] * X[0] - X[1] * X[1]); });
+    s.prescribe("boundary", 1, [a](double l, const Vec<2>& X) { return l * a * (-2.0 * X[0] * X[1]); });
+    REQUIRE(s.solve_to(1.0, 1).last.converged);
+    return s.estimate_error();
+  };
+  const double eta = estimate(25.0).eta;
+  REQUIRE(eta > 0.0);
+  // A permissible error just below the estimate: eta > eta_bar, and the cells over their share.
+  const auto e = estimate(0.95 * eta);
+  MESSAGE("eta ", eta, " %, ", e.marked.size(), " of ", mesh.num_cells(), " cells marked at eta_bar ",
+          0.95 * eta);
+  Index over = 0;
+  for (Index c = 0; c < mesh.num_cells(); ++c) over += e.ratio(c) > 1.0;
+  REQUIRE(over > 3);
+  CHECK(static_cast<Index>(e.marked.size()) == over);
+  CHECK(over < mesh.num_cells());  // the marking selects: not every cell
+  for (std::size_t i = 0; i < e.marked.size(); ++i) {
+    CHECK(e.ratio(e.marked[i]) > 1.0);
+    if (i > 0) CHECK(e.error2[e.marked[i - 1]] >= e.error2[e.marked[i]]);
+  }
+  // Some marked cell of larger index comes before one of smaller index: the order is the error's.
+  bool out_of_index_order = false;
+  for (std::size_t i = 1; i < e.marked.size(); ++i) out_of_index_order |= e.marked[i - 1] > e.marked[i];
+  CHECK(out_of_index_order);
+}
+
 TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first and refines in the ligament") {
   using Plate = HybridSolver<3, CubicSpline, MaxEnt, J2FiniteStrain, SparseLU>;
   Plate::Params p;

@@ -673,6 +673,20 @@ TEST_CASE("refine_cells respects max_level and max_nodes and reports what it ski
     CHECK(rep2.skipped_nodes == 3);
     CHECK(m2.num_nodes() == 59);
   }
+  SUBCASE("max_nodes: the budget goes to the cells listed first, a repeat counts once") {
+    // The same four cells, listed from the last to the first (the order of their errors in the
+    // adaptive loop), the first one repeated at the end.
+    const std::vector<Index> by_priority{box_cell<2>(6, 2, 2), box_cell<2>(6, 0, 2), box_cell<2>(6, 4, 0),
+                                         box_cell<2>(6, 2, 0), box_cell<2>(6, 2, 2)};
+    const auto rep = meld::refine_cells<2>(m, efg, levels, by_priority, {.max_nodes = 49 + 10});
+    CHECK(rep.cells_refined == 2);
+    CHECK(levels[uz(by_priority[0])] == 1);
+    CHECK(levels[uz(by_priority[1])] == 1);
+    CHECK(levels[uz(by_priority[2])] == 0);
+    CHECK(levels[uz(by_priority[3])] == 0);
+    CHECK(rep.skipped_nodes == 2);
+    CHECK_NOTHROW(m.validate());
+  }
 }
 
 TEST_CASE(

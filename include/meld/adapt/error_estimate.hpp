@@ -16,6 +16,7 @@
 #include <meld/efg/efg_zone.hpp>
 #include <meld/mesh/mesh.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <span>
 #include <vector>
@@ -32,13 +33,15 @@ struct ErrorParams {
 
 /// The estimate of one step.
 struct ErrorEstimate {
-  Eigen::VectorXd error2;     ///< `||e_e||^2` per cell
-  Eigen::VectorXd energy2;    ///< `||U_e||^2` per cell
-  double error = 0.0;         ///< `||e||`
-  double energy = 0.0;        ///< `||U||`
-  double eta = 0.0;           ///< `100 ||e|| / ||U||`, percent
-  double e_bar = 0.0;         ///< permissible error per cell
-  std::vector<Index> marked;  ///< cells with `||e_e|| > e_bar` (empty unless `eta > eta_bar`)
+  Eigen::VectorXd error2;   ///< `||e_e||^2` per cell
+  Eigen::VectorXd energy2;  ///< `||U_e||^2` per cell
+  double error = 0.0;       ///< `||e||`
+  double energy = 0.0;      ///< `||U||`
+  double eta = 0.0;         ///< `100 ||e|| / ||U||`, percent
+  double e_bar = 0.0;       ///< permissible error per cell
+  /// cells with `||e_e|| > e_bar` (empty unless `eta > eta_bar`), the largest `||e_e||` first (ties
+  /// by index): the order in which a node budget (RefinementLimits::max_nodes) is spent
+  std::vector<Index> marked;
   ProjectionReport projection;
   /// `||e_e|| / e_bar` of cell e.
   double ratio(Index e) const { return e_bar > 0.0 ? std::sqrt(std::max(error2[e], 0.0)) / e_bar : 0.0; }
@@ -107,6 +110,8 @@ ErrorEstimate estimate_error(const Mesh<Dim>& mesh, std::span<const char> is_efg
   if (est.eta > params.eta_bar)
     for (Index c = 0; c < nc; ++c)
       if (est.ratio(c) > 1.0) est.marked.push_back(c);
+  std::stable_sort(est.marked.begin(), est.marked.end(),
+                   [&](Index a, Index b) { return est.error2[a] > est.error2[b]; });
   return est;
 }
 

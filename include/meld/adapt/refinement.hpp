@@ -42,7 +42,7 @@ struct RefinementReport {
 
 namespace detail {
 
-/// The selection pass: split the cells of `order` (increasing, EFG) one by one, in that order. A
+/// The selection pass: split the cells of `order` (EFG, by priority) one by one, in that order. A
 /// cell at `max_level` or deeper is skipped; the first cell whose new nodes would take the node
 /// count above `max_nodes` stops the pass, and it and every later cell not skipped for its level
 /// are left alone. Counts the skipped cells in `rep`.
@@ -85,10 +85,11 @@ void split_within_limits(CellSplitter<Dim, Cell>& splitter, const std::vector<In
 /// order `b = b_x + 2 b_y (+ 4 b_z)`, with the parent's corner order (VTK), level + 1, EFG, the
 /// next cell ids after the largest one (when `mesh.cell_ids` is used) and the parent's cell sets.
 ///
-/// Marked cells are processed in increasing index order (duplicates ignored). A cell at
-/// `levels >= limits.max_level` is skipped (`skipped_level`); once refining a cell would take
-/// the node count above `limits.max_nodes`, that cell and every later one not already skipped for
-/// its level are left alone (`skipped_nodes`).
+/// Marked cells are processed in the order of `marked`, their priority (a repeat is ignored):
+/// meld::estimate_error lists the largest errors first, so a node budget goes where the error is
+/// largest. A cell at `levels >= limits.max_level` is skipped (`skipped_level`); once refining a
+/// cell would take the node count above `limits.max_nodes`, that cell and every later one not
+/// already skipped for its level are left alone (`skipped_nodes`).
 ///
 /// Sets: a face of a face set on a refined parent is replaced by the 2^(Dim-1) child faces on it.
 /// A new node joins a node set if the face set of the same name has a face it lies on; for node
@@ -108,8 +109,8 @@ void split_within_limits(CellSplitter<Dim, Cell>& splitter, const std::vector<In
 /// @param is_efg zone of each cell (1: EFG background cell, 0: FE element), size num_cells; grown
 ///   for the new cells and updated by the closure.
 /// @param levels refinement level of each cell, size num_cells; grown and updated.
-/// @param marked cell indices to refine; each must be an EFG cell (otherwise meld::Error naming
-///   it, and nothing is changed).
+/// @param marked cell indices to refine, most important first; each must be an EFG cell
+///   (otherwise meld::Error naming it, and nothing is changed).
 template <int Dim, ReferenceCell Cell>
 RefinementReport refine_cells(Mesh<Dim, Cell>& mesh, std::vector<char>& is_efg, std::vector<int>& levels,
                               std::span<const Index> marked, const RefinementLimits& limits = {}) {

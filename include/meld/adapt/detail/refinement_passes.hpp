@@ -18,27 +18,31 @@
 #include <limits>
 #include <map>
 #include <span>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
 namespace meld::detail {
 
-/// The validation pass: the marked cells in increasing order without duplicates. Raises
-/// meld::Error naming the first one that does not exist or is an FE element, before anything is
-/// changed.
+/// The validation pass: the marked cells in the order given (their priority: the caller's most
+/// important first), each once (a repeat after its first place is dropped). Raises meld::Error
+/// naming the first one that does not exist or is an FE element, before anything is changed.
 template <int Dim, class Cell>
 std::vector<Index> marked_in_order(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg,
                                    std::span<const Index> marked) {
   const Index n_cells = mesh.num_cells();
-  std::vector<Index> order(marked.begin(), marked.end());
-  std::sort(order.begin(), order.end());
-  order.erase(std::unique(order.begin(), order.end()), order.end());
-  for (Index e : order) {
+  std::vector<Index> order;
+  order.reserve(marked.size());
+  std::vector<char> seen(uz(n_cells), 0);
+  for (Index e : marked) {
     if (e < 0 || e >= n_cells)
       raise("refine_cells: marked cell ", e, " does not exist (the mesh has cells 0..", n_cells - 1, ")");
     if (!is_efg[uz(e)])
       raise("refine_cells: element ", mesh.cell_id(e), " (cell ", e,
             ") is an FE element; only EFG background cells can be refined (convert it first)");
+    if (seen[uz(e)]) continue;
+    seen[uz(e)] = 1;
+    order.push_back(e);
   }
   return order;
 }
@@ -56,11 +60,28 @@ struct NewNodes {
 /// The cells one refine_cells call split, for the passes that follow the split.
 template <int Dim, class Cell = DefaultCell<Dim>>
 struct SplitCells {
-  std::vector<Index> refined;                                  ///< parents, increasing
+  std::vector<Index> refined;                                  ///< parents (increasing once sorted)
   std::vector<CornerNodes<Cell>> corners;                      ///< their corners before the split
   std::vector<std::array<Index, Cell::num_corners>> children;  ///< [r][b]; child 0 is the parent
 
-  /// Position of `cell` in `refined`, or -1 if it was not split.
+  /// Put the parents in increasing order (they are split in the order of their priority), with
+  /// their corners and children: position() searches them.
+  void sort_by_parent() {
+    std::vector<std::size_t> perm(refined.size());
+    for (std::size_t r = 0; r < perm.size(); ++r) perm[r] = r;
+    std::sort(perm.begin(), perm.end(),
+              [&](std::size_t a, std::size_t b) { return refined[a] < refined[b]; });
+    auto permuted = [&](const auto& v) {
+      std::remove_cvref_t<decltype(v)> out;
+      out.reserve(v.size());
+      for (std::size_t r : perm) out.push_back(v[r]);
+      return out;
+    };
+    refined = permuted(refined);
+    corners = permuted(corners);
+    children = permuted(children);
+  }
+  /// Position of `cell` in `refined` (after sort_by_parent), or -1 if it was not split.
   std::ptrdiff_t position(Index cell) const {
     const auto it = std::lower_bound(refined.begin(), refined.end(), cell);
     return it != refined.end() && *it == cell ? it - refined.begin() : -1;
@@ -181,8 +202,9 @@ class CellSplitter {
     cells_.children.push_back(kids);
   }
 
-  /// Append the new nodes to the mesh, in one go, after the last split.
+  /// After the last split: the new nodes appended to the mesh in one go, the split parents sorted.
   void append_nodes() {
+    cells_.sort_by_parent();
     mesh_.nodes.conservativeResize(Eigen::NoChange, nodes_.first + nodes_.count());
     for (Index j = 0; j < nodes_.count(); ++j) mesh_.nodes.col(nodes_.first + j) = nodes_.X[uz(j)];
   }
