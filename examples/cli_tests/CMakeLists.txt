@@ -93,3 +93,7 @@ if(NOT MELD_SANITIZE)
   meld_cli_test(NAME "shape_functions: a failed write says why" SHELL "trap '' XFSZ && ulimit -f 0 && exec ${shapes} --quiet --output out_full"
                 STDERR "writing '.*nodes.csv.tmp' failed: File too large")
 endif()
+
+# Options with a fixed set of values name the one given.
+meld_cli_test(NAME "footing --after with an unknown mode" PROGRAM footing_vertical_cut
+              ARGS "${quick}|--output|out|--after|again" STDERR "--after expects equilibrate or resolve, got 'again'")

@@ -21,7 +21,9 @@ void print_header(const Options& o, const std::string& name, const Solver& solve
               static_cast<long>(solver.mesh().num_cells()), static_cast<long>(solver.num_fe_cells()),
               static_cast<long>(solver.num_efg_cells()), o.family.c_str(),
               o.fbar ? "F-bar" : "full integration", o.steps, std::string(solver.solver_name()).c_str(),
-              o.adapt ? ("adaptive, eta_bar " + std::to_string(o.eta_bar).substr(0, 5) + " %").c_str()
+              o.adapt ? ("adaptive, eta_bar " + std::to_string(o.eta_bar).substr(0, 5) + " %, max level " +
+                         std::to_string(o.max_level) + ", " + o.after)
+                            .c_str()
                       : "no adaptivity");
   for (const auto& w : solver.warnings()) std::printf("warning: %s\n", w.c_str());
 }
@@ -39,6 +41,9 @@ void print_progress(const Options& o, const meld::io::StepRow& row, const meld::
               (rep.adapt.resolved ? ", step solved again" : "") + "]";
   if (rep.adapt.rejected)
     changes = "  [adaptation rejected, previous discretisation kept: " + rep.adapt.failure + "]";
+  if (changes.empty() && rep.refused > 0)
+    changes = "  [" + std::to_string(rep.refused) +
+              " marked cells left as they are: their adaptation was rejected]";
   if (rep.deferred > 0)
     changes = "  [" + std::to_string(rep.deferred) + " marked cells deferred: fewer than the minimum batch]";
   std::printf(

@@ -32,6 +32,11 @@ struct RunResult {
   double seconds = 0.0;
 };
 
+/// The --after option as the library's mode.
+inline meld::AfterAdaptation after_adaptation(const Options& o) {
+  return o.after == "resolve" ? meld::AfterAdaptation::resolve : meld::AfterAdaptation::equilibrate;
+}
+
 /// The first line of a run: the discretisation and the choices made.
 void print_header(const Options& o, const std::string& name, const Solver& solver);
 /// The progress line of a step (DESIGN.md 10.3), and with --verbose Newton's residuals.

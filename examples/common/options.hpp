@@ -41,6 +41,7 @@ struct Options {
   int max_level = 2;                     // refinement levels of EFG cells (the seed's two stages)
   long max_nodes = 5000;                 // refinement stops before the node count exceeds this
   int efg_order = 2;                     // Gauss points per direction in EFG background cells
+  std::string after = "equilibrate";     // after an adaptation: equilibrate | resolve (the step again)
   std::filesystem::path discretisation;  // start from this saved discretisation
   bool study = false;                    // FE only, adaptive, and each adaptive stage fixed
   std::vector<std::string> petsc;        // built with PETSc: the single-dash options, for PETSc
@@ -74,6 +75,9 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "  --max-nodes N    no refinement beyond N nodes (default " << d.max_nodes << ")\n"
      << "  --efg-order N    Gauss points per direction in EFG background cells (default " << d.efg_order
      << "; the library's default is 3)\n"
+     << "  --after MODE     what follows an adaptation: equilibrate (the converged state transferred,\n"
+     << "                   equilibrium at the same load) | resolve (the state of the start of the\n"
+     << "                   step transferred, the step solved again) (default " << d.after << ")\n"
      << "  --discretisation FILE\n"
      << "                   start from a saved discretisation (an adaptive run writes one per stage,\n"
      << "                   discretisation_step_NNN.txt); combine with --no-adapt to keep it fixed\n"
@@ -173,6 +177,10 @@ inline Options parse(int argc, char** argv, Options o) {
       o.max_nodes = integer(i, 1, 100000000);
     } else if (a == "--efg-order") {
       o.efg_order = integer(i, 1, 8);
+    } else if (a == "--after") {
+      o.after = value(i);
+      if (o.after != "equilibrate" && o.after != "resolve")
+        meld::raise("--after expects equilibrate or resolve, got '", o.after, "'");
     } else if (a == "--discretisation") {
       o.discretisation = value(i);
     } else if (a == "--study") {

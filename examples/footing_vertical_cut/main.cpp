@@ -53,6 +53,7 @@ example::RunResult run(const example::Options& o) {
   params.adapt.error.eta_bar = o.eta_bar;
   params.adapt.limits.max_level = o.max_level;
   params.adapt.limits.max_nodes = o.max_nodes;
+  params.adapt.after = example::after_adaptation(o);
 
   // 4. The solver on its starting discretisation.
   example::doing("reading the starting discretisation");

@@ -63,6 +63,7 @@ example::RunResult run(const example::Options& o) {
   params.adapt.error.eta_bar = o.eta_bar;
   params.adapt.limits.max_level = o.max_level;
   params.adapt.limits.max_nodes = o.max_nodes;
+  params.adapt.after = example::after_adaptation(o);
 
   // 4. The solver on its starting discretisation: the mesh all FE, or a stage saved by an earlier
   //    adaptive run. Elements can also start as EFG background cells (same nodes, same DOFs).

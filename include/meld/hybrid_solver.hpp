@@ -156,12 +156,18 @@ class HybridSolver {
         r.marked = static_cast<Index>(est.marked.size());
       }
       if (!params_.adapt.enabled || est.marked.empty()) break;
-      const Index actionable = actionable_cells(est, discretisation(), params_.adapt.limits);
-      if (adaptation_deferred(est, actionable, params_.adapt)) {
+      // Cells of a rejected adaptation are not tried again: the same change would fail again
+      // and cost another rebuild and equilibrium in every later step.
+      const ErrorEstimate est_open = without_refused(est);
+      if (round == 0) r.refused = static_cast<Index>(est.marked.size() - est_open.marked.size());
+      const Index actionable = actionable_cells(est_open, discretisation(), params_.adapt.limits);
+      if (actionable == 0) break;
+      if (adaptation_deferred(est_open, actionable, params_.adapt)) {
         r.deferred = actionable;
         break;
       }
-      const AdaptReport a = adapt(est, step);
+      const AdaptReport a = adapt(est_open, step);
+      if (a.rejected) refuse(est_open.marked);
       r.adapt += a;
       if (!a.changed) break;
     }
@@ -298,7 +304,13 @@ class HybridSolver {
   Family family_;
   Discretisation<Dim> layout_;       // until build(); then the stage's
   std::vector<Dirichlet<Dim>> bcs_;  // the conditions (node ids of the first mesh)
+  ErrorEstimate without_refused(const ErrorEstimate& est) const { return without_cells(est, refused_); }
+  void refuse(const std::vector<Index>& cells) { flag_cells(refused_, cells); }
+
   std::unique_ptr<Stage> stage_;
+  /// Cells (of the current layout) whose adaptation was rejected; advance() leaves them alone.
+  /// Indices stay valid: an adaptation keeps the index of every cell and appends new ones.
+  std::vector<char> refused_;
   mutable RunTimings timings_;
 };
 

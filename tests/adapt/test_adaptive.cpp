@@ -335,6 +335,18 @@ TEST_CASE("adaptive: a handful of marked cells near eta_bar waits for a larger b
     p.min_batch = 0.0;
     CHECK_FALSE(adaptation_deferred(est, 1, p));  // DESIGN.md 7 as written
   }
+  SUBCASE("the cells of a rejected adaptation are left out, the others keep their order") {
+    ErrorEstimate est;
+    est.error2 = Eigen::VectorXd::Ones(12);
+    est.marked = {9, 2, 11, 5, 0};
+    std::vector<char> refused;
+    flag_cells(refused, {2, 5});
+    CHECK(refused.size() == 6);
+    CHECK(without_cells(est, refused).marked == std::vector<Index>{9, 11, 0});
+    flag_cells(refused, {11});  // grows to the new cell
+    CHECK(without_cells(est, refused).marked == std::vector<Index>{9, 0});
+    CHECK(without_cells(est, {}).marked == est.marked);
+  }
   SUBCASE("a marked cell at the deepest level is not actionable") {
     Discretisation<2> layout;
     layout.is_efg = {0, 1, 1, 1};

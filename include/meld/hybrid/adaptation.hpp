@@ -91,6 +91,27 @@ inline bool adaptation_deferred(const ErrorEstimate& est, Index actionable, cons
          est.eta <= (1.0 + p.batch_margin) * p.error.eta_bar;
 }
 
+/// `est` with the marked cells that `flags` sets (a flag per cell; cells beyond its end are not
+/// set) taken out, in the same order: HybridSolver::advance leaves out the cells of a rejected
+/// adaptation this way.
+inline ErrorEstimate without_cells(const ErrorEstimate& est, const std::vector<char>& flags) {
+  ErrorEstimate open = est;
+  std::erase_if(open.marked, [&](Index c) {
+    const auto k = static_cast<std::size_t>(c);
+    return k < flags.size() && flags[k];
+  });
+  return open;
+}
+
+/// Set the flags of `cells` in `flags` (a flag per cell), growing it as needed.
+inline void flag_cells(std::vector<char>& flags, const std::vector<Index>& cells) {
+  for (Index c : cells) {
+    const auto k = static_cast<std::size_t>(c);
+    if (k >= flags.size()) flags.resize(k + 1, 0);
+    flags[k] = 1;
+  }
+}
+
 /// What one adaptation (conversion, refinement, closure, transfer, equilibrium) did.
 struct AdaptReport {
   bool changed = false;
@@ -120,6 +141,9 @@ struct AdaptiveStepReport {
   /// cells an adaptation would have changed, left for a later step because they were too few
   /// (meld::adaptation_deferred); 0 when the step adapted or nothing was marked
   Index deferred = 0;
+  /// marked cells left alone because an earlier adaptation that would have changed them was
+  /// rejected (HybridSolver::advance does not try the same change again)
+  Index refused = 0;
   AdaptReport adapt;  ///< all adaptation rounds of the step together
   int iterations() const { return solve.iterations + adapt.equilibrium.iterations; }
 };
