@@ -127,9 +127,10 @@ int main(int argc, char** argv) {
   example::Options defaults;
   defaults.output = "footing_vertical_cut_output";
   // The footing edge is singular and the marking keeps asking for nodes there; the cap allows the
-  // seed's final stage (2950 nodes) and keeps the cost at minutes. With F-bar the default run stops
-  // on its own at 2278 nodes (eta 24-26 % from step 4 on, and the minimum batch defers the few
-  // cells marked later).
+  // seed's final stage (2950 nodes) and keeps the cost at minutes. Two levels leave the limit load
+  // 9 % above the converged one; a third one along the singular edges (the cap spent on the
+  // largest errors first) brings it within 4 % (docs/examples/footing_vertical_cut.md).
   defaults.max_nodes = 3000;
+  defaults.max_level = 3;
   return example::main(argc, argv, defaults, labels(), run);
 }
