@@ -97,3 +97,12 @@ endif()
 # Options with a fixed set of values name the one given.
 meld_cli_test(NAME "footing --after with an unknown mode" PROGRAM footing_vertical_cut
               ARGS "${quick}|--output|out|--after|again" STDERR "--after expects equilibrate or resolve, got 'again'")
+meld_cli_test(NAME "plate --reference without the fields files" PROGRAM plate_with_hole
+              ARGS "${quick}|--no-adapt|--output|out|--reference|/" STDERR "--reference: cannot open '/fields_step_001.bin'")
+meld_cli_test(NAME "plate --reference with a file that is not a fields file" PROGRAM plate_with_hole
+              ARGS "${quick}|--no-adapt|--output|out|--reference|${cli_inputs}/fields_not" STDERR "fields_step_001.bin' is not a fields file")
+# A run measured against its own fields has no true error (the fit copies coincident points), and
+# effectivity.csv has a row per zone and one for the whole body.
+meld_cli_test(NAME "plate --reference of its own fields: zero true error"
+              SHELL "${plate} --steps 1 --no-vtu --quiet --no-adapt --efg-region 0,0,-1,0.8,0.8,1 --write-fields --output self_ref && ${plate} --steps 1 --no-vtu --quiet --no-adapt --efg-region 0,0,-1,0.8,0.8,1 --reference self_ref --output self_cmp && awk -F, 'NR > 1 { z = z $2 \" \" ($4 == 0 ? \"0\" : \"nonzero\") \" \" ($3 > 0 ? \"estimated\" : \"none\") \" / \" } END { print z > \"/dev/stderr\" } END { exit 1 }' self_cmp/effectivity.csv"
+              STDERR "^fe 0 estimated / efg 0 estimated / all 0 estimated / $")

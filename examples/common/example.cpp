@@ -8,11 +8,123 @@
 #include <meld/solve/petsc.hpp>
 #endif
 
+#include <meld/adapt/transfer.hpp>
+
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <cstdio>
+#include <fstream>
 
 namespace example {
+
+namespace {
+
+// fields_step_NNN.bin: "meld-fields 1\n", the number of points (int64), then per point 16 doubles:
+// X (3), weight, tau (6), deps (6), in the components of meld::symmetric_components.
+constexpr char fields_magic[] = "meld-fields 1\n";
+constexpr int fields_columns = 16;
+
+std::filesystem::path fields_file(const std::filesystem::path& dir, int step) {
+  char name[40];
+  std::snprintf(name, sizeof name, "fields_step_%03d.bin", step);
+  return dir / name;
+}
+
+void write_fields(const std::filesystem::path& file, const meld::StepFields<3>& f) {
+  meld::io::AtomicFile out(file);
+  auto& os = out.stream();
+  os.write(fields_magic, sizeof fields_magic - 1);
+  const std::int64_t n = f.X.cols();
+  os.write(reinterpret_cast<const char*>(&n), sizeof n);
+  std::array<double, fields_columns> row{};
+  for (Eigen::Index q = 0; q < f.X.cols(); ++q) {
+    for (int k = 0; k < 3; ++k) row[static_cast<std::size_t>(k)] = f.X(k, q);
+    row[3] = f.weight[static_cast<std::size_t>(q)];
+    for (int k = 0; k < 6; ++k) {
+      row[static_cast<std::size_t>(4 + k)] = f.tau(q, k);
+      row[static_cast<std::size_t>(10 + k)] = f.deps(q, k);
+    }
+    os.write(reinterpret_cast<const char*>(row.data()), sizeof row);
+  }
+  out.commit();
+}
+
+// The reference's points (3 x n) and their fields (n x 12: tau, deps).
+std::pair<meld::PointMatrix<3>, Eigen::MatrixXd> read_fields(const std::filesystem::path& file) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in)
+    meld::raise("--reference: cannot open '", file.string(), "' (written by a run with --write-fields)");
+  std::string magic(sizeof fields_magic - 1, '\0');
+  std::int64_t n = -1;
+  in.read(magic.data(), static_cast<std::streamsize>(magic.size()));
+  in.read(reinterpret_cast<char*>(&n), sizeof n);
+  std::error_code ec;
+  const auto size = std::filesystem::file_size(file, ec);
+  const auto header = static_cast<std::uintmax_t>(magic.size() + sizeof n);
+  if (!in || magic != fields_magic || n < 1 || ec ||
+      size != header + static_cast<std::uintmax_t>(n) * fields_columns * sizeof(double))
+    meld::raise("--reference: '", file.string(),
+                "' is not a fields file of --write-fields (or is truncated)");
+  meld::PointMatrix<3> X(3, n);
+  Eigen::MatrixXd v(n, 12);
+  std::array<double, fields_columns> row{};
+  for (Eigen::Index q = 0; q < n; ++q) {
+    in.read(reinterpret_cast<char*>(row.data()), sizeof row);
+    for (int k = 0; k < 3; ++k) X(k, q) = row[static_cast<std::size_t>(k)];
+    for (int k = 0; k < 12; ++k) v(q, k) = row[static_cast<std::size_t>(4 + k)];
+  }
+  if (!in) meld::raise("--reference: reading '", file.string(), "' failed");
+  return {std::move(X), std::move(v)};
+}
+
+}  // namespace
+
+void FieldStudy::after_step(const Solver& solver, int step, const meld::AdaptiveStepReport& rep) {
+  if (!o_.write_fields && o_.reference.empty()) return;
+  // After a change the solver holds the new discretisation, whose step fields start from a
+  // transferred state: not the step the estimate was made for.
+  if (rep.adapt.changed) return;
+  const meld::StepFields<3> f = solver.step_fields();
+  if (o_.write_fields) write_fields(fields_file(o_.output, step), f);
+  if (o_.reference.empty()) return;
+  const auto [Xr, vr] = read_fields(fields_file(o_.reference, step));
+  const meld::PointCloudFit<3> fit(Xr);
+  const Eigen::MatrixXd ref = fit.fit_all(f.X, vr);
+  const meld::ErrorEstimate est = solver.estimate_error();
+  const auto& is_efg = solver.discretisation().is_efg;
+  double exact[2] = {0.0, 0.0}, estimated[2] = {0.0, 0.0};
+  bool present[2] = {false, false};
+  for (Eigen::Index q = 0; q < f.X.cols(); ++q) {
+    const auto i = static_cast<std::size_t>(q);
+    const int z = is_efg[static_cast<std::size_t>(f.cell[i])] ? 1 : 0;
+    const Eigen::Matrix<double, 6, 1> dt = (ref.row(q).head<6>() - f.tau.row(q)).transpose();
+    const Eigen::Matrix<double, 6, 1> de = (ref.row(q).tail<6>() - f.deps.row(q)).transpose();
+    exact[z] += f.weight[i] * meld::double_contraction6(dt, de);
+  }
+  for (Eigen::Index c = 0; c < est.error2.size(); ++c) {
+    const int z = is_efg[static_cast<std::size_t>(c)] ? 1 : 0;
+    estimated[z] += std::max(est.error2[c], 0.0);
+    present[z] = true;
+  }
+  const char* names[2] = {"fe", "efg"};
+  for (int z = 0; z < 2; ++z)
+    if (present[z]) rows_.push_back({step, names[z], estimated[z], exact[z], est.energy * est.energy});
+  rows_.push_back({step, "all", estimated[0] + estimated[1], exact[0] + exact[1], est.energy * est.energy});
+}
+
+void FieldStudy::finish() const {
+  if (o_.reference.empty()) return;
+  meld::io::AtomicFile out(o_.output / "effectivity.csv");
+  auto& os = out.stream();
+  os << "step,zone,estimated_error,true_error,effectivity,estimated_percent,true_percent\n";
+  for (const auto& r : rows_) {
+    const double e = std::sqrt(r.estimated), t = std::sqrt(std::max(r.exact, 0.0)), u = std::sqrt(r.energy);
+    os << r.step << ',' << r.zone << ',' << e << ',' << t << ',' << (t > 0.0 ? e / t : NAN) << ','
+       << (u > 0.0 ? 100.0 * e / u : NAN) << ',' << (u > 0.0 ? 100.0 * t / u : NAN) << '\n';
+  }
+  out.commit();
+}
 
 void print_header(const Options& o, const std::string& name, const Solver& solver) {
   if (o.quiet) return;

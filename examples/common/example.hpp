@@ -37,6 +37,26 @@ inline meld::AfterAdaptation after_adaptation(const Options& o) {
   return o.after == "resolve" ? meld::AfterAdaptation::resolve : meld::AfterAdaptation::equilibrate;
 }
 
+/// The estimator against a reference (--write-fields, --reference): after every step, the fields
+/// the error is measured in are written, or the true error against a finer run's fields is
+/// measured per zone; finish() writes effectivity.csv.
+class FieldStudy {
+ public:
+  explicit FieldStudy(const Options& o) : o_(o) {}
+  /// After step `step` (rep: what advance() reported).
+  void after_step(const Solver& solver, int step, const meld::AdaptiveStepReport& rep);
+  void finish() const;
+
+ private:
+  struct Row {
+    int step;
+    std::string zone;
+    double estimated, exact, energy;
+  };
+  const Options& o_;
+  std::vector<Row> rows_;
+};
+
 /// The first line of a run: the discretisation and the choices made.
 void print_header(const Options& o, const std::string& name, const Solver& solver);
 /// The progress line of a step (DESIGN.md 10.3), and with --verbose Newton's residuals.

@@ -42,6 +42,8 @@ struct Options {
   long max_nodes = 5000;                 // refinement stops before the node count exceeds this
   int efg_order = 2;                     // Gauss points per direction in EFG background cells
   std::string after = "equilibrate";     // after an adaptation: equilibrate | resolve (the step again)
+  bool write_fields = false;             // fields_step_NNN.bin: the fields the error is measured in
+  std::filesystem::path reference;       // measure the estimate against these fields (effectivity.csv)
   std::filesystem::path discretisation;  // start from this saved discretisation
   bool study = false;                    // FE only, adaptive, and each adaptive stage fixed
   std::vector<std::string> petsc;        // built with PETSc: the single-dash options, for PETSc
@@ -78,6 +80,12 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "  --after MODE     what follows an adaptation: equilibrate (the converged state transferred,\n"
      << "                   equilibrium at the same load) | resolve (the state of the start of the\n"
      << "                   step transferred, the step solved again) (default " << d.after << ")\n"
+     << "  --write-fields   write fields_step_NNN.bin per step: the points' positions, weights, Kirchhoff\n"
+     << "                   stress and incremental log strain, the fields the error estimate integrates\n"
+     << "                   (of a fine run, as the reference of --reference)\n"
+     << "  --reference DIR  measure the error estimate of each step against the fields a finer run wrote\n"
+     << "                   with --write-fields into DIR: effectivity.csv (estimated and true error per\n"
+     << "                   zone; steps whose discretisation changed are left out)\n"
      << "  --discretisation FILE\n"
      << "                   start from a saved discretisation (an adaptive run writes one per stage,\n"
      << "                   discretisation_step_NNN.txt); combine with --no-adapt to keep it fixed\n"
@@ -181,6 +189,10 @@ inline Options parse(int argc, char** argv, Options o) {
       o.after = value(i);
       if (o.after != "equilibrate" && o.after != "resolve")
         meld::raise("--after expects equilibrate or resolve, got '", o.after, "'");
+    } else if (a == "--write-fields") {
+      o.write_fields = true;
+    } else if (a == "--reference") {
+      o.reference = value(i);
     } else if (a == "--discretisation") {
       o.discretisation = value(i);
     } else if (a == "--study") {

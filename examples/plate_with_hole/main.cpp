@@ -102,6 +102,7 @@ example::RunResult run(const example::Options& o) {
   out.vtu = o.vtu;
   out.series = o.adapt ? "meld (adaptive)" : "meld (fixed discretisation)";
   meld::io::StepRecorder recorder(out);
+  example::FieldStudy fields(o);
   example::print_header(o, out.name, solver);
 
   // 7. The load steps. advance() solves the step with Newton (consistent tangent, line search,
@@ -123,12 +124,14 @@ example::RunResult run(const example::Options& o) {
     row.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     example::doing("writing the output of step " + std::to_string(step));
     recorder.record(solver, row, rep.adapt.changed);
+    fields.after_step(solver, step, rep);
     example::print_progress(o, recorder.rows().back(), rep, solver);
   }
   example::RunResult result{
       recorder.rows(), recorder.stages(), solver.timings(),
       std::chrono::duration<double>(std::chrono::steady_clock::now() - clock_start).count()};
-  recorder.finish(solver);  // zones.svg and plastic_strain.svg of the final state
+  recorder.finish(solver);
+  fields.finish();  // zones.svg and plastic_strain.svg of the final state
   example::print_summary(o, result);
   return result;
 }

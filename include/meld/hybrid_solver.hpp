@@ -185,6 +185,14 @@ class HybridSolver {
     });
   }
 
+  /// The fields the error of the last step is measured in, at every integration point
+  /// (HybridDiscretisation::step_fields).
+  StepFields<Dim> step_fields() const {
+    const Stage& s = stage("step_fields");
+    return s.discretisation().step_fields(material_, s.step_start_displacement(), s.engine().displacement(),
+                                          s.engine().states());
+  }
+
   /// Change the discretisation as `est` marks it (FE elements -> EFG cells, EFG cells refined,
   /// closure), transfer displacements and history, and restore equilibrium at the current load
   /// factor (or re-solve the step, params.adapt.after). `step` names the step in messages. If the

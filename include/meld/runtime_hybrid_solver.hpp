@@ -99,6 +99,9 @@ class RuntimeHybridSolver {
   Eigen::MatrixXd cell_fields() const;
   void write_vtu(const std::filesystem::path& path) const;
   HybridTimings timings() const;
+  /// The error estimate of the last step, and the fields it is measured in (HybridSolver's).
+  ErrorEstimate estimate_error() const;
+  StepFields<Dim> step_fields() const;
 
  private:
   template <class F>
@@ -210,6 +213,14 @@ void RuntimeHybridSolver<Dim, Material, Weight>::write_vtu(const std::filesystem
 template <int Dim, ConstitutiveModel Material, class Weight>
 HybridTimings RuntimeHybridSolver<Dim, Material, Weight>::timings() const {
   return visit([](const auto& h) { return h.timings(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+ErrorEstimate RuntimeHybridSolver<Dim, Material, Weight>::estimate_error() const {
+  return visit([](const auto& h) { return h.estimate_error(); });
+}
+template <int Dim, ConstitutiveModel Material, class Weight>
+StepFields<Dim> RuntimeHybridSolver<Dim, Material, Weight>::step_fields() const {
+  return visit([](const auto& h) { return h.step_fields(); });
 }
 
 }  // namespace meld

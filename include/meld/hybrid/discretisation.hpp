@@ -46,6 +46,18 @@ struct PointFields {
   std::vector<Mat<3>> tau;    ///< Kirchhoff stress
 };
 
+/// The fields of a step at each integration point, in the components of
+/// meld::symmetric_components: what the incremental error of DESIGN 7 integrates
+/// (HybridDiscretisation::step_fields).
+template <int Dim>
+struct StepFields {
+  PointMatrix<Dim> X;          ///< reference positions, `Dim x points`
+  std::vector<double> weight;  ///< quadrature weights (times det J)
+  std::vector<Index> cell;     ///< the cell of each point
+  Eigen::MatrixXd tau;         ///< Kirchhoff stress, `points x 6`
+  Eigen::MatrixXd deps;        ///< incremental logarithmic strain of the step, `points x 6`
+};
+
 /// A mesh with every cell an FE element at level 0.
 template <int Dim>
 Discretisation<Dim> all_fe_discretisation(Mesh<Dim> mesh) {
@@ -256,16 +268,32 @@ class HybridDiscretisation {
                                     const Eigen::VectorXd& u,
                                     std::span<const typename Material::State> states,
                                     const ErrorParams& params) const {
+    const StepFields<Dim> f = step_fields(material, u_n, u, states);
+    return estimate_error<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, points_, f.tau, f.deps, params);
+  }
+
+  /// The fields the error of a step from `u_n` to `u` is measured in (DESIGN 7), at every
+  /// integration point: the Kirchhoff stress of the converged state and the incremental log
+  /// strain of the step (of the treated deformation gradients), with the points' positions,
+  /// weights and cells, e.g. to measure the estimate against a finer reference.
+  template <ConstitutiveModel Material>
+  StepFields<Dim> step_fields(const Material& material, const Eigen::VectorXd& u_n, const Eigen::VectorXd& u,
+                              std::span<const typename Material::State> states) const {
     const auto F = deformation_gradients(u), Fn = deformation_gradients(u_n);
     const auto pf = point_fields(material, u, states);
     const Index n = points_.size();
-    Eigen::MatrixXd tau(n, 6), deps(n, 6);
+    StepFields<Dim> f;
+    f.X = point_positions();
+    f.weight = points_.weight;
+    f.cell = points_.cell;
+    f.tau.resize(n, 6);
+    f.deps.resize(n, 6);
     for (Index q = 0; q < n; ++q) {
       const auto i = static_cast<std::size_t>(q);
-      tau.row(q) = symmetric_components(pf.tau[i]).transpose();
-      deps.row(q) = symmetric_components(incremental_log_strain(Fn[i], F[i])).transpose();
+      f.tau.row(q) = symmetric_components(pf.tau[i]).transpose();
+      f.deps.row(q) = symmetric_components(incremental_log_strain(Fn[i], F[i])).transpose();
     }
-    return estimate_error<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, points_, tau, deps, params);
+    return f;
   }
 
   /// Integration-point values (`rows x points`) averaged over each cell (volume-weighted), and,
