@@ -3,6 +3,7 @@
 #include "example.hpp"
 
 #include <meld/io/atomic_file.hpp>
+#include <meld/io/csv.hpp>
 #include <meld/io/svg_plot.hpp>
 #if defined(MELD_HAVE_PETSC)
 #include <meld/solve/petsc.hpp>
@@ -192,6 +193,28 @@ void print_summary(const Options& o, const RunResult& r) {
 
 namespace {
 
+// The rows a run wrote to `dir`/reaction.csv before it stopped (none if it wrote nothing).
+RunResult completed_rows(const std::filesystem::path& dir) {
+  RunResult r;
+  const auto file = dir / "reaction.csv";
+  std::error_code ec;
+  if (!std::filesystem::exists(file, ec)) return r;
+  const auto t = meld::io::read_csv_columns(
+      file, {"step", "displacement", "reaction", "newton_iterations", "nodes", "fe_elements", "efg_cells"});
+  for (Eigen::Index i = 0; i < t.values.rows(); ++i) {
+    meld::io::StepRow row;
+    row.step = static_cast<int>(t.values(i, 0));
+    row.displacement = t.values(i, 1);
+    row.reaction = t.values(i, 2);
+    row.newton_iterations = static_cast<int>(t.values(i, 3));
+    row.nodes = static_cast<meld::Index>(t.values(i, 4));
+    row.fe_elements = static_cast<meld::Index>(t.values(i, 5));
+    row.efg_cells = static_cast<meld::Index>(t.values(i, 6));
+    r.rows.push_back(row);
+  }
+  return r;
+}
+
 // The seed's comparison: FE only, the adaptive run, and a fixed run from every adaptive stage.
 int study(const Options& base, const std::function<RunResult(const Options&)>& run,
           const meld::io::RecorderOptions& labels) {
@@ -213,6 +236,7 @@ int study(const Options& base, const std::function<RunResult(const Options&)>& r
     if (!base.quiet)
       std::printf("study: %s done, peak %.6g, final %.6g\n\n", what.c_str(), peak, last.reaction);
   };
+  std::vector<std::string> stopped;  // the fixed stages that did not reach the last step, and why
   Options fe = base;
   fe.adapt = false;
   fe.output = base.output / "fe_only";
@@ -229,15 +253,31 @@ int study(const Options& base, const std::function<RunResult(const Options&)>& r
     char dir[32];
     std::snprintf(dir, sizeof dir, "stage_step_%03d", step);
     fixed.output = base.output / dir;
-    const auto r = run(fixed);
-    record("fixed: stage after step " + std::to_string(step) + " (" + std::to_string(r.rows.back().nodes) +
-               " nodes)",
-           r);
+    const std::string what = "fixed: stage after step " + std::to_string(step);
+    try {
+      const auto r = run(fixed);
+      record(what + " (" + std::to_string(r.rows.back().nodes) + " nodes)", r);
+    } catch (const meld::Error& e) {
+      // A fixed stage that cannot follow the whole load history (a point of a fine cell inverts)
+      // still shows its curve up to where it stopped; the study goes on and says so at the end.
+      RunResult r = completed_rows(fixed.output);
+      const std::string why = e.what();
+      stopped.push_back(what + ": " + why);
+      if (!base.quiet) std::printf("study: %s stopped: %s\n\n", what.c_str(), why.c_str());
+      if (!r.rows.empty())
+        record(what + " (" + std::to_string(r.rows.back().nodes) + " nodes, to step " +
+                   std::to_string(r.rows.back().step) + ")",
+               r);
+    }
   }
   record("adaptive", adaptive);
   summary.commit();
   plot.write(base.output / "study.svg");
   if (!base.quiet) std::printf("wrote %s\n", (base.output / "study.svg").string().c_str());
+  if (!stopped.empty())
+    meld::raise(
+        "study: ", stopped.size(), " fixed stage", stopped.size() > 1 ? "s" : "",
+        " stopped before the last step (their curves up to there are in study.svg): ", stopped.front());
   return 0;
 }
 

@@ -131,9 +131,10 @@ int main(int argc, char** argv) {
   defaults.output = "footing_vertical_cut_output";
   // The footing edge is singular and the marking keeps asking for nodes there; the cap allows the
   // seed's final stage (2950 nodes) and keeps the cost at minutes. Two levels leave the limit load
-  // 9 % above the converged one; a third one along the singular edges (the cap spent on the
-  // largest errors first) brings it within 4 % (docs/examples/footing_vertical_cut.md).
+  // 9 % above the converged one. A third level along the singular edges (--max-level 3) brings it
+  // within 4 %, but its cells at the footing's corner are smaller than the settlement and a point
+  // there can invert (its fixed stage stops in step 13; docs/examples/footing_vertical_cut.md), so
+  // it is not the default.
   defaults.max_nodes = 3000;
-  defaults.max_level = 3;
   return example::main(argc, argv, defaults, labels(), run);
 }
