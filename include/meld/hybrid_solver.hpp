@@ -158,7 +158,7 @@ class HybridSolver {
       if (!params_.adapt.enabled || est.marked.empty()) break;
       // Cells of a rejected adaptation are not tried again: the same change would fail again
       // and cost another rebuild and equilibrium in every later step.
-      const ErrorEstimate est_open = without_refused(est);
+      const ErrorEstimate est_open = without_cells(est, refused_);
       if (round == 0) r.refused = static_cast<Index>(est.marked.size() - est_open.marked.size());
       const Index actionable = actionable_cells(est_open, discretisation(), params_.adapt.limits);
       if (actionable == 0) break;
@@ -167,7 +167,7 @@ class HybridSolver {
         break;
       }
       const AdaptReport a = adapt(est_open, step);
-      if (a.rejected) refuse(est_open.marked);
+      if (a.rejected) flag_cells(refused_, est_open.marked);
       r.adapt += a;
       if (!a.changed) break;
     }
@@ -312,9 +312,6 @@ class HybridSolver {
   Family family_;
   Discretisation<Dim> layout_;       // until build(); then the stage's
   std::vector<Dirichlet<Dim>> bcs_;  // the conditions (node ids of the first mesh)
-  ErrorEstimate without_refused(const ErrorEstimate& est) const { return without_cells(est, refused_); }
-  void refuse(const std::vector<Index>& cells) { flag_cells(refused_, cells); }
-
   std::unique_ptr<Stage> stage_;
   /// Cells (of the current layout) whose adaptation was rejected; advance() leaves them alone.
   /// Indices stay valid: an adaptation keeps the index of every cell and appends new ones.
