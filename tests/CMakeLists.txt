@@ -62,8 +62,10 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE)
            COMMAND ${MPIEXEC_EXECUTABLE} ${mpiexec_flags} ${MPIEXEC_NUMPROC_FLAG} 3 ${CMAKE_COMMAND} -E true)
   set_tests_properties("mpi: mpiexec starts 3 processes" PROPERTIES
                        FIXTURES_SETUP meld_mpiexec LABELS mpi TIMEOUT 120 ENVIRONMENT "${mpi_environment}")
-  foreach(ranks 2 3)
-    set(name "mpi: distributed assembly and MUMPS solve on ${ranks} ranks")
+  # 1 rank: the distributed code paths (collectives, COO insertion, replicated right-hand side) on a
+  # communicator of one, against the same one-process runs.
+  foreach(ranks 1 2 3)
+    set(name "mpi: distributed assembly, MUMPS solve and Newton run on ${ranks} ranks")
     add_test(NAME ${name} COMMAND ${MPIEXEC_EXECUTABLE} ${mpiexec_flags} ${MPIEXEC_NUMPROC_FLAG} ${ranks}
                                   $<TARGET_FILE:meld_test_mpi>)
     set_tests_properties(${name} PROPERTIES FIXTURES_REQUIRED meld_mpiexec LABELS mpi PROCESSORS ${ranks}

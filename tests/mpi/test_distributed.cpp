@@ -1,9 +1,10 @@
-// Distributed assembly under mpirun (2 and 3 ranks): each rank builds the point tables of its own
-// cells (meld::RankDiscretisation) and assembles them; PETSc sums the contributions into one
-// MPIAIJ matrix and one residual Vec (COO insertion), which must equal the one-process assembly of
-// the same discretisation to 1e-14 (all-FE with F-bar; hybrid with an EFG zone across the
-// partition boundary, VCI and cell-mean F-bar), and MUMPS on the distributed matrix must give the
-// one-process solution to 1e-12. A rank that hits bad input raises on every rank, none hangs.
+// Distributed assembly and Newton runs under mpirun (2 and 3 ranks): each rank builds the point tables of its
+// own cells (meld::RankDiscretisation) and assembles them; PETSc sums the contributions into one MPIAIJ
+// matrix and one residual Vec (COO insertion), which must equal the one-process assembly of the same
+// discretisation to 1e-14 (all-FE with F-bar; hybrid with an EFG zone across the partition boundary, VCI and
+// cell-mean F-bar), and MUMPS on the distributed matrix must give the one-process solution to 1e-12. A
+// load-stepped Newton run over the ranks (StaticSolver::distribute) gives the one-process run's reactions,
+// step by step. A rank that hits bad input raises on every rank, none hangs.
 
 #include <meld/approx/maxent.hpp>
 #include <meld/assemble/assembler.hpp>
@@ -15,6 +16,7 @@
 #include <meld/parallel/rank_discretisation.hpp>
 #include <meld/solve/eigen_solvers.hpp>
 #include <meld/solve/petsc.hpp>
+#include <meld/solve/static_solver.hpp>
 
 #include <doctest/doctest.h>
 
@@ -131,8 +133,10 @@ Agreement distributed_against_serial(const meld::Discretisation<3>& layout,
   const auto& comm = world();
   const bool hybrid = std::count(layout.is_efg.begin(), layout.is_efg.end(), char(1)) > 0, fbar = p.fbar;
   auto partition = meld::partition_cells(layout.mesh, comm.size());
-  CHECK(partition.method ==
-        (meld::metis_available() ? meld::PartitionMethod::metis : meld::PartitionMethod::bisection));
+  // (One part needs no partitioner: it is the bisection's trivial case.)
+  if (comm.size() > 1)
+    CHECK(partition.method ==
+          (meld::metis_available() ? meld::PartitionMethod::metis : meld::PartitionMethod::bisection));
   const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), p, comm);
   const meld::HybridDiscretisation<3, Family> serial(mine.layout(), Family(), p, {});
   const auto dofs = model_dofs(mine.mesh());
@@ -282,7 +286,9 @@ TEST_CASE("distributed runs: bad input on one rank is an error on every rank, no
   }
   CHECK(sum_over_ranks(message.find("element " + std::to_string(bad)) != std::string::npos ? 1 : 0) ==
         comm.size());
-  // Rows that do not tile the equations: every rank refuses the system, with the reason.
+  // Rows that do not tile the equations: every rank refuses the system, with the reason (on one
+  // rank the whole system is its own: nothing overlaps).
+  if (comm.size() == 1) return;
   const auto good = cube_layout(false);
   const auto p2 = meld::partition_cells(good.mesh, comm.size());
   const meld::RankDiscretisation<3, Family> mine(good, p2, Family(), {}, comm);
@@ -291,5 +297,119 @@ TEST_CASE("distributed runs: bad input on one rank is an error on every rank, no
   meld::Petsc overlapping(meld::PetscParams{}, {PETSC_COMM_WORLD, 0, part.K.rows()});
   const auto st = overlapping.factorize(part.K);
   CHECK(sum_over_ranks(st == meld::SolverStatus::invalid ? 1 : 0) == comm.size());
-  if (comm.size() > 1) CHECK(overlapping.last_reason().find("rows") != std::string::npos);
+  CHECK(overlapping.last_reason().find("rows") != std::string::npos);
+}
+
+namespace {
+
+struct RunResult {
+  std::vector<double> reaction;  // the load face's y reaction after each step
+  std::vector<int> iterations;   // Newton iterations per step
+  Index plastic = 0;             // plastic points in the last iteration
+};
+
+// The plate with a hole pulled in y in equal steps (J2, F-bar, the EFG cells' volume stabilisation
+// where there are any): one process on the whole layout, or this rank's share of it.
+std::vector<meld::Dirichlet<3>> plate_bcs(const meld::Mesh<3>& mesh) {
+  using Bc = meld::Dirichlet<3>;
+  return {Bc::fixed("symmetry_x", mesh.node_set("symmetry_x"), 0),
+          Bc::fixed("symmetry_y", mesh.node_set("symmetry_y"), 1),
+          Bc::fixed("symmetry_z", mesh.node_set("symmetry_z"), 2),
+          Bc::linear("load", mesh.node_set("load"), 1, 0.06)};
+}
+
+RunResult pull_plate(const meld::PointTable<3>& tables, const meld::PointTable<3>* centres,
+                     const meld::Mesh<3>& mesh, meld::Petsc solver, bool distributed, int steps,
+                     meld::NewtonParams newton = {}) {
+  const auto bcs = plate_bcs(mesh);
+  const meld::J2FiniteStrain material({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3});
+  meld::StaticSolver<3, meld::J2FiniteStrain, meld::Petsc> engine(
+      tables, centres, meld::make_dof_map<3>(mesh.num_nodes(), bcs), bcs, mesh.nodes, material,
+      std::move(solver), newton);
+  engine.set_volume_stabilisation(0.0, 0.4 * 1.0e3);
+  if (distributed) engine.distribute(world());
+  RunResult r;
+  for (int step = 1; step <= steps; ++step) {
+    const auto rep = engine.advance(static_cast<double>(step) / steps, step);
+    r.reaction.push_back(engine.reaction(mesh.node_set("load"))[1]);
+    r.iterations.push_back(rep.iterations);
+    r.plastic = rep.last.plastic_points.empty() ? 0 : rep.last.plastic_points.back();
+  }
+  return r;
+}
+
+// Every rank runs the one-process reference on the renumbered layout (MUMPS on PETSC_COMM_SELF), then
+// its share of the distributed run; the reactions must agree to `tol` relative in every step.
+void newton_against_serial(const meld::Discretisation<3>& layout, const std::string& name) {
+  const auto& comm = world();
+  const meld::DiscretisationParams p;
+  const auto partition = meld::partition_cells(layout.mesh, comm.size());
+  const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), p, comm);
+  const meld::HybridDiscretisation<3, Family> serial(mine.layout(), Family(), p, {});
+  const int steps = 4;
+  const auto one =
+      pull_plate(serial.points(), serial.fbar_centres(), mine.mesh(), meld::Petsc(), false, steps);
+  // The equations this rank owns, from the same boundary conditions' DOF map.
+  const auto dofs = meld::make_dof_map<3>(mine.mesh().num_nodes(), plate_bcs(mine.mesh()));
+  const auto [first, last] = meld::owned_equations(dofs, partition, comm.rank());
+  meld::PetscDistribution dist{PETSC_COMM_WORLD, first, last};
+  dist.replicated_rhs = true;
+  const auto many = pull_plate(mine.points(), mine.fbar_centres(), mine.mesh(),
+                               meld::Petsc(meld::PetscParams{}, dist), true, steps);
+  REQUIRE(many.reaction.size() == one.reaction.size());
+  double worst = 0.0;
+  for (std::size_t k = 0; k < one.reaction.size(); ++k) {
+    worst = std::max(worst, std::abs(many.reaction[k] - one.reaction[k]) / std::abs(one.reaction[k]));
+    CHECK(many.iterations[k] == one.iterations[k]);
+  }
+  // The same on every rank (the forces are summed), and the run is in plastic flow.
+  CHECK(max_over_ranks(many.reaction.back()) == -max_over_ranks(-many.reaction.back()));
+  CHECK(many.plastic == one.plastic);
+  CHECK(one.plastic > 0);
+  MESSAGE(comm.size(), " ranks, ", name, ": reactions ", one.reaction.front(), " ... ", one.reaction.back(),
+          " in ", steps, " steps, ", one.plastic, " plastic points; largest relative difference ", worst);
+  CHECK(worst < 1e-8);
+}
+
+}  // namespace
+
+TEST_CASE("distributed Newton: the all-FE F-bar plate gives the one-process reactions in every step") {
+  newton_against_serial(meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)), "all-FE plate (F-bar)");
+}
+
+TEST_CASE(
+    "distributed Newton: the coupled plate (EFG cells across the partition) gives the one-process "
+    "reactions") {
+  newton_against_serial(plate_layout(), "coupled plate (F-bar, VCI, stabilised EFG cells)");
+}
+
+TEST_CASE("distributed Newton: a step that fails ends with the same error on every rank, not a hang") {
+  const auto& comm = world();
+  const auto layout = plate_layout();
+  const auto partition = meld::partition_cells(layout.mesh, comm.size());
+  const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), {}, comm);
+  const auto dofs = meld::make_dof_map<3>(mine.mesh().num_nodes(), plate_bcs(mine.mesh()));
+  const auto [first, last] = meld::owned_equations(dofs, partition, comm.rank());
+  meld::PetscDistribution dist{PETSC_COMM_WORLD, first, last};
+  dist.replicated_rhs = true;
+  // The whole pull in one step, two iterations and no cut-back: Newton cannot converge.
+  meld::NewtonParams newton;
+  newton.max_iterations = 2;
+  newton.max_cutbacks = 0;
+  std::string message;
+  try {
+    pull_plate(mine.points(), mine.fbar_centres(), mine.mesh(), meld::Petsc(meld::PetscParams{}, dist), true,
+               1, newton);
+  } catch (const meld::Error& e) {
+    message = e.what();
+  }
+  INFO(message);
+  CHECK(message.find("step 1") != std::string::npos);
+  // Every rank raised, with the same message (its length and its bytes summed over the ranks).
+  const auto all = comm.all_gather(std::vector<char>(message.begin(), message.end()));
+  CHECK(all.size() == message.size() * static_cast<std::size_t>(comm.size()));
+  for (int r = 0; r < comm.size() && all.size() == message.size() * static_cast<std::size_t>(comm.size());
+       ++r)
+    CHECK(std::string(all.begin() + static_cast<long>(r * message.size()),
+                      all.begin() + static_cast<long>((r + 1) * message.size())) == message);
 }

@@ -128,6 +128,11 @@ struct PetscParams {
 struct PetscDistribution {
   MPI_Comm comm = PETSC_COMM_WORLD;
   Index begin = 0, end = 0;
+  /// What solve()'s right-hand side is: false, this process's contributions (summed over the
+  /// processes, like the matrix); true, the whole right-hand side, the same on every process (a
+  /// Newton loop whose internal forces are summed over the processes, StaticSolver::distribute), of
+  /// which each process passes on its own rows.
+  bool replicated_rhs = false;
 };
 
 /// A LinearSolver on PETSc's KSP: on one process (PETSC_COMM_SELF) by default, or distributed over
@@ -169,12 +174,19 @@ class Petsc {
   explicit Petsc(const Params& p) : p_(p), method_(p.method) {}
   /// A solver distributed as `d` says (collective over `d.comm` from the first analysis on).
   Petsc(const Params& p, const PetscDistribution& d)
-      : p_(p), method_(p.method), distributed_(true), comm_(d.comm), row0_(d.begin), row1_(d.end) {}
+      : p_(p),
+        method_(p.method),
+        distributed_(true),
+        comm_(d.comm),
+        row0_(d.begin),
+        row1_(d.end),
+        replicated_rhs_(d.replicated_rhs) {}
   Petsc(const Petsc& o) : Petsc(o.p_) {
     distributed_ = o.distributed_;
     comm_ = o.comm_;
     row0_ = o.row0_;
     row1_ = o.row1_;
+    replicated_rhs_ = o.replicated_rhs_;
   }
   Petsc(Petsc&& o) noexcept { swap(o); }
   Petsc& operator=(const Petsc& o) {
@@ -470,6 +482,7 @@ class Petsc {
     std::swap(comm_, o.comm_);
     std::swap(row0_, o.row0_);
     std::swap(row1_, o.row1_);
+    std::swap(replicated_rhs_, o.replicated_rhs_);
     std::swap(rhs_rows_, o.rhs_rows_);
     std::swap(rhs_values_, o.rhs_values_);
     std::swap(in_rhs_, o.in_rhs_);
@@ -673,15 +686,31 @@ class Petsc {
 
   /// Distributed: this process's right-hand side contributions into the COO pattern of `b_`, and
   /// the norm of the summed vector. A contribution outside the rows of this process's matrix
-  /// entries is refused (it has no place in the pattern).
+  /// entries is refused (it has no place in the pattern). A replicated right-hand side
+  /// (PetscDistribution::replicated_rhs) contributes its owned rows only; every owned row is in the
+  /// pattern when the process's cells touch every node it owns (meld::Partition's ownership rule),
+  /// and one that is not is refused the same way.
   SolverStatus load_distributed_rhs(const Eigen::VectorXd& b, double& bnorm) {
-    for (Index q = 0; q < n_eq_; ++q)
-      if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(q)]) {
-        reason_ = detail::cat("distributed solve: the right-hand side has an entry in equation ", q,
-                              ", which no matrix entry of this process touches");
-        return SolverStatus::invalid;
+    if (replicated_rhs_) {
+      for (Index q = row0_; q < row1_; ++q)
+        if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(q)]) {
+          reason_ = detail::cat("distributed solve: equation ", q,
+                                " is owned by this process, but none of its matrix entries touches it");
+          return SolverStatus::invalid;
+        }
+      for (std::size_t k = 0; k < rhs_rows_.size(); ++k) {
+        const Index r = rhs_rows_[k];
+        rhs_values_[k] = r >= row0_ && r < row1_ ? b[r] : 0.0;
       }
-    for (std::size_t k = 0; k < rhs_rows_.size(); ++k) rhs_values_[k] = b[rhs_rows_[k]];
+    } else {
+      for (Index q = 0; q < n_eq_; ++q)
+        if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(q)]) {
+          reason_ = detail::cat("distributed solve: the right-hand side has an entry in equation ", q,
+                                ", which no matrix entry of this process touches");
+          return SolverStatus::invalid;
+        }
+      for (std::size_t k = 0; k < rhs_rows_.size(); ++k) rhs_values_[k] = b[rhs_rows_[k]];
+    }
     PetscReal norm = 0.0;
     if (!call(VecSetValuesCOO(b_, rhs_values_.data(), INSERT_VALUES), "VecSetValuesCOO") ||
         !call(VecNorm(b_, NORM_2, &norm), "VecNorm"))
@@ -943,6 +972,7 @@ class Petsc {
   bool distributed_ = false;
   MPI_Comm comm_ = MPI_COMM_NULL;
   Index row0_ = 0, row1_ = 0;            // the rows owned here
+  bool replicated_rhs_ = false;          // PetscDistribution::replicated_rhs
   std::vector<PetscInt> rhs_rows_;       // COO pattern of the right-hand side: the rows of our entries
   std::vector<PetscScalar> rhs_values_;  // their values, in that order
   std::vector<char> in_rhs_;             // per equation: in rhs_rows_

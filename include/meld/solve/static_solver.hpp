@@ -7,6 +7,7 @@
 #include <meld/assemble/assembler.hpp>
 #include <meld/assemble/dof_map.hpp>
 #include <meld/assemble/point_table.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/solve/bisection.hpp>
@@ -14,8 +15,10 @@
 #include <meld/solve/linear_solvers.hpp>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
+#include <cstring>
 #include <functional>
 #include <memory>
 #include <string>
@@ -157,6 +160,47 @@ class StaticSolver {
   void set_volume_stabilisation(double centre, double cell_mean) {
     assembler_->set_volume_stabilisation(centre, cell_mean);
   }
+
+  /// Make this solver one process's part of a Newton loop over the processes of `comm`
+  /// (docs/design.md#distributed-runs). Each process's engine holds the point table of its own
+  /// cells (meld::RankDiscretisation) and the same global DofMap and boundary conditions; after
+  /// every assembly the internal forces (and the predictor's `K_fc du_c`) are summed over the
+  /// processes and the assembly reports combined (plastic points summed; a failure is the lowest
+  /// failing rank's, its point numbered in that rank's table), so every process sees the global
+  /// residual and takes the same decisions: norms, line search, cut-backs and reactions agree,
+  /// and the collective linear-solver calls are made in the same order everywhere. The linear
+  /// solver must be distributed over `comm` with a replicated right-hand side (meld::Petsc with
+  /// PetscDistribution::replicated_rhs). Collective from the next assembly on; call it on every
+  /// process, before the first step.
+  template <Collective Comm>
+  void distribute(const Comm& comm) {
+    if constexpr (!Comm::distributed) {
+      reduce_ = nullptr;
+    } else {
+      reduce_ = [comm](Eigen::VectorXd& f, Eigen::VectorXd* kdu, AssemblyReport& a) {
+        comm.sum(std::span<double>(f.data(), static_cast<std::size_t>(f.size())));
+        if (kdu) comm.sum(std::span<double>(kdu->data(), static_cast<std::size_t>(kdu->size())));
+        const std::array<long long, 4> mine{static_cast<long long>(a.status), a.point, a.cell,
+                                            a.plastic_points};
+        std::vector<char> bytes(sizeof(mine));
+        std::memcpy(bytes.data(), mine.data(), sizeof(mine));
+        const auto all = comm.all_gather(std::move(bytes));
+        AssemblyReport r;
+        for (std::size_t p = 0; p + sizeof(mine) <= all.size(); p += sizeof(mine)) {
+          std::array<long long, 4> v{};
+          std::memcpy(v.data(), all.data() + p, sizeof(v));
+          r.plastic_points += static_cast<Index>(v[3]);
+          if (r.ok() && static_cast<MaterialStatus>(v[0]) != MaterialStatus::ok) {
+            r.status = static_cast<MaterialStatus>(v[0]);
+            r.point = static_cast<Index>(v[1]);
+            r.cell = static_cast<Index>(v[2]);
+          }
+        }
+        a = r;
+      };
+    }
+  }
+  bool distributed() const { return static_cast<bool>(reduce_); }
 
   /// Start the next step from the tangent predictor (after a step that is not representative of the
   /// next one, such as a step solved again from a transferred state).
@@ -427,7 +471,8 @@ class StaticSolver {
   /// The internal forces at u_ from the committed history (no tangent); the trial history is left
   /// equal to the committed one.
   AssemblyReport evaluate_forces() {
-    const auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+    auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::skip);
+    if (reduce_) reduce_(f_int_, nullptr, a);
     trial_ = state_;
     return a;
   }
@@ -436,7 +481,9 @@ class StaticSolver {
   /// `kdu = K_fc du_c` of the prescribed increments.
   AssemblyReport assemble_trial(const Eigen::VectorXd* du_c = nullptr, Eigen::VectorXd* kdu = nullptr) {
     return timed(timings_.assembly, [&] {
-      return assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute, du_c, kdu);
+      auto a = assembler_->assemble(material_, u_, state_, trial_, f_int_, Tangent::compute, du_c, kdu);
+      if (reduce_) reduce_(f_int_, kdu, a);
+      return a;
     });
   }
 
@@ -531,6 +578,9 @@ class StaticSolver {
   Eigen::VectorXd last_increment_;  ///< u after minus u before the last converged (sub-)step
   double last_dlambda_ = 0.0;       ///< its load-factor increment (0: none)
   SolverTimings timings_;
+  /// distribute(): sums the internal forces (and K_fc du_c) over the processes and combines the
+  /// assembly reports; empty on one process.
+  std::function<void(Eigen::VectorXd&, Eigen::VectorXd*, AssemblyReport&)> reduce_;
 };
 
 /// A DOF map with every DOF of the boundary conditions constrained.
