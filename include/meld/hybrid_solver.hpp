@@ -10,10 +10,11 @@
 #include <meld/core/error.hpp>
 #include <meld/geometry/box.hpp>
 #include <meld/hybrid/adaptation.hpp>
-#include <meld/io/checkpoint.hpp>
 #include <meld/hybrid/discretisation.hpp>
 #include <meld/hybrid/stage.hpp>
+#include <meld/io/checkpoint.hpp>
 #include <meld/io/solution_vtu.hpp>
+#include <meld/parallel/partition.hpp>
 #include <meld/solve/linear_solvers.hpp>
 
 #include <algorithm>
@@ -138,6 +139,38 @@ class HybridSolver {
     bcs_.push_back(dirichlet_condition(mesh(), node_set, component, std::move(value)));
   }
 
+  /// How a distributed run shares its stages among processes (share()).
+  struct Sharing {
+    AnyCollective comm;  ///< the processes, every one of which makes the same calls
+    /// This process's part of the distributed linear solver (with Params::solver) for a stage's DOF
+    /// map, whose equations follow the partition's node numbering (rank r owns
+    /// `owned_equations(dofs, partition, r)`); its right-hand side is replicated
+    /// (StaticSolver::distribute). meld::petsc_sharing makes one for meld::Petsc.
+    std::function<Solver(const typename Solver::Params&, const DofMap<Dim>&, const Partition&)> solver;
+  };
+
+  /// Share the analysis among the processes of `s.comm` (docs/design.md#distributed-runs): on
+  /// build() every process partitions the cells in the same way (meld::partition_cells), renumbers
+  /// the nodes so that each owns a contiguous block of equations (the mesh and its node sets are
+  /// then in that numbering: mesh(), discretisation()), and builds and assembles the points of its
+  /// own cells; Newton's forces are summed over the processes, so reactions, reports and errors
+  /// are the same everywhere. Every call from build() on is collective. Adaptivity, the error
+  /// estimate, checkpoints and the point fields (which need the points of every cell) are not
+  /// available on a shared solver yet and raise meld::Error; point_fields() and the like give
+  /// this process's points. Before build().
+  void share(Sharing s) {
+    unbuilt("share");
+    if (!s.solver) raise("HybridSolver::share: no linear solver for the processes' shares");
+    sharing_ = std::make_unique<Sharing>(std::move(s));
+  }
+  /// Whether the analysis is shared among processes (share()).
+  bool shared() const { return sharing_ != nullptr; }
+  /// The partition of the cells among the processes (after build(), on a shared solver).
+  const Partition& partition() const {
+    if (!sharing_ || !stage_) raise("HybridSolver::partition: the solver is not shared, or not built yet");
+    return partition_;
+  }
+
   /// Build the discretisation (tables, supports, sparsity pattern) and its Newton engine. Zones and
   /// boundary conditions are fixed from here on; the first step builds it if this was not called.
   void build() {
@@ -158,9 +191,13 @@ class HybridSolver {
   /// the marked cells are too few for now (meld::adaptation_deferred, AdaptParams::min_batch). With
   /// adaptivity off the error is still estimated (for the report) when `estimate` is true.
   AdaptiveStepReport advance(double lambda, int step, bool estimate = true) {
+    if (sharing_ && params_.adapt.enabled)
+      raise(
+          "adaptive runs shared among processes are not available yet: switch adaptivity off "
+          "(params.adapt.enabled = false, --no-adapt) or run on one process");
     AdaptiveStepReport r;
     r.solve = solve_to(lambda, step);
-    if (!params_.adapt.enabled && !estimate) return r;
+    if (sharing_ || (!params_.adapt.enabled && !estimate)) return r;
     for (int round = 0; round < std::max(1, params_.adapt.rounds); ++round) {
       const auto est = estimate_error();
       if (round == 0) {
@@ -191,6 +228,7 @@ class HybridSolver {
   /// per cell, with the marking of DESIGN.md section 7.
   ErrorEstimate estimate_error() const {
     const Stage& s = stage("estimate_error");
+    unshared("estimate_error");
     return detail::timed(timings_.phases.estimation, [&] {
       return s.discretisation().estimate_step_error(material_, s.step_start_displacement(),
                                                     s.engine().displacement(), s.engine().states(),
@@ -202,6 +240,7 @@ class HybridSolver {
   /// (HybridDiscretisation::step_fields).
   StepFields<Dim> step_fields() const {
     const Stage& s = stage("step_fields");
+    unshared("step_fields");
     return s.discretisation().step_fields(material_, s.step_start_displacement(), s.engine().displacement(),
                                           s.engine().states());
   }
@@ -211,6 +250,7 @@ class HybridSolver {
   /// factor (or re-solve the step, params.adapt.after). `step` names the step in messages. If the
   /// new discretisation cannot be equilibrated, the current one is kept as it was (`rejected`).
   AdaptReport adapt(const ErrorEstimate& est, int step) {
+    unshared("adapt");
     if (!stage_) build();
     AdaptReport rep;
     if (est.marked.empty()) return rep;
@@ -241,6 +281,7 @@ class HybridSolver {
   /// increment the next predictor extrapolates and the cells whose adaptation was rejected.
   Checkpoint<Dim> checkpoint() const {
     const Stage& s = stage("checkpoint");
+    unshared("checkpoint");
     const Engine& e = s.engine();
     Checkpoint<Dim> c;
     c.layout = discretisation();
@@ -266,6 +307,7 @@ class HybridSolver {
   /// (the solver is then built on the checkpoint's layout, at its initial state).
   void restore(Checkpoint<Dim> c) {
     unbuilt("restore");
+    unshared("restore");
     if (c.material != Material::name || c.history_size != Material::history_size)
       raise("restore: the checkpoint holds the history of the material '", c.material, "' (", c.history_size,
             " values per point), this solver's is '", Material::name, "' (", Material::history_size, ")");
@@ -369,7 +411,19 @@ class HybridSolver {
                                   .efg_fbar = params_.efg.fbar,
                                   .fe_stabilisation = params_.fe.volume_stabilisation,
                                   .efg_stabilisation = params_.efg.volume_stabilisation};
-    auto s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton);
+    std::unique_ptr<Stage> s;
+    if (sharing_) {
+      // Every process computes the same partition of the same layout.
+      partition_ = partition_cells(layout.mesh, sharing_->comm.size());
+      const StageShare<Dim, Solver> share{
+          sharing_->comm, partition_.cell_mask(sharing_->comm.rank()),
+          [this](const DofMap<Dim>& dofs) { return sharing_->solver(params_.solver, dofs, partition_); }};
+      layout.mesh = renumbered(layout.mesh, partition_);
+      s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton,
+                                  &share);
+    } else {
+      s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton);
+    }
     timings_.phases.tables += detail::seconds_since(t0);
     return s;
   }
@@ -378,6 +432,10 @@ class HybridSolver {
     if (!stage_)
       raise("HybridSolver::", what, ": the discretisation is not built yet (call build() or solve a step)");
     return *stage_;
+  }
+  void unshared(const char* what) const {
+    if (sharing_)
+      raise("HybridSolver::", what, " is not available yet when the analysis is shared among processes");
   }
   void unbuilt(const char* what) const {
     if (stage_)
@@ -390,6 +448,8 @@ class HybridSolver {
   Discretisation<Dim> layout_;       // until build(); then the stage's
   std::vector<Dirichlet<Dim>> bcs_;  // the conditions (node ids of the first mesh)
   std::unique_ptr<Stage> stage_;
+  std::unique_ptr<Sharing> sharing_;  // share(): the processes and their solvers
+  Partition partition_;               // of the current stage's cells, when shared
   /// Cells (of the current layout) whose adaptation was rejected; advance() leaves them alone.
   /// Indices stay valid: an adaptation keeps the index of every cell and appends new ones.
   std::vector<char> refused_;

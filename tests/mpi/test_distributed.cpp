@@ -9,10 +9,12 @@
 #include <meld/approx/maxent.hpp>
 #include <meld/assemble/assembler.hpp>
 #include <meld/hybrid/discretisation.hpp>
+#include <meld/hybrid_solver.hpp>
 #include <meld/material/j2_finite_strain.hpp>
 #include <meld/mesh/generators.hpp>
 #include <meld/parallel/mpi_collective.hpp>
 #include <meld/parallel/partition.hpp>
+#include <meld/parallel/petsc_sharing.hpp>
 #include <meld/parallel/rank_discretisation.hpp>
 #include <meld/solve/eigen_solvers.hpp>
 #include <meld/solve/petsc.hpp>
@@ -412,4 +414,73 @@ TEST_CASE("distributed Newton: a step that fails ends with the same error on eve
        ++r)
     CHECK(std::string(all.begin() + static_cast<long>(r * message.size()),
                       all.begin() + static_cast<long>((r + 1) * message.size())) == message);
+}
+
+TEST_CASE("distributed HybridSolver: a fixed plate shared among the ranks gives the one-process reactions") {
+  using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
+  const std::vector<meld::BoundaryCondition> conditions{
+      {.node_set = "symmetry_x", .component = 0},
+      {.node_set = "symmetry_y", .component = 1},
+      {.node_set = "symmetry_z", .component = 2},
+      {.node_set = "load", .component = 1, .amplitude = 0.06}};
+  for (const bool coupled : {false, true}) {
+    CAPTURE(coupled);
+    auto run = [&](bool shared) {
+      HS::Params params;
+      params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
+      params.adapt.enabled = false;
+      HS solver(coupled ? plate_layout() : meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)),
+                params);
+      if (shared) solver.share(meld::petsc_sharing<HS>(PETSC_COMM_WORLD));
+      solver.prescribe(conditions);
+      RunResult r;
+      for (int step = 1; step <= 3; ++step) {
+        const auto rep = solver.advance(step / 3.0, step);
+        CHECK(rep.estimated == !shared);  // the estimate needs every cell's points
+        r.reaction.push_back(solver.reaction("load")[1]);
+        r.iterations.push_back(rep.iterations());
+      }
+      if (shared) {
+        CHECK(solver.partition().parts == world().size());
+        // Each rank holds the points of its own cells only, and together every point once.
+        HS whole(coupled ? plate_layout() : meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)),
+                 params);
+        whole.prescribe(conditions);
+        whole.build();
+        CHECK(sum_over_ranks(solver.points().size()) == whole.points().size());
+        // What needs every cell's points says so.
+        CHECK_THROWS_WITH_AS(solver.estimate_error(), doctest::Contains("shared among processes"),
+                             meld::Error);
+      }
+      return r;
+    };
+    const auto one = run(false);
+    const auto many = run(true);
+    REQUIRE(many.reaction.size() == one.reaction.size());
+    double worst = 0.0;
+    for (std::size_t k = 0; k < one.reaction.size(); ++k) {
+      worst = std::max(worst, std::abs(many.reaction[k] - one.reaction[k]) / std::abs(one.reaction[k]));
+      CHECK(many.iterations[k] == one.iterations[k]);
+    }
+    MESSAGE(world().size(), " ranks, HybridSolver ", std::string(coupled ? "coupled" : "all-FE"),
+            " plate shared: reactions ", one.reaction.front(), " ... ", one.reaction.back(),
+            "; largest relative difference ", worst);
+    CHECK(worst < 1e-8);
+  }
+}
+
+TEST_CASE("distributed HybridSolver: an adaptive run shared among the ranks is refused on every rank") {
+  using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
+  HS::Params params;
+  params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
+  HS solver(meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)), params);
+  solver.share(meld::petsc_sharing<HS>(PETSC_COMM_WORLD));
+  solver.prescribe({.node_set = "load", .component = 1, .amplitude = 0.06});
+  std::string message;
+  try {
+    solver.advance(0.5, 1);
+  } catch (const meld::Error& e) {
+    message = e.what();
+  }
+  CHECK(sum_over_ranks(message.find("--no-adapt") != std::string::npos ? 1 : 0) == world().size());
 }

@@ -12,6 +12,8 @@
 
 #include <concepts>
 #include <cstddef>
+#include <cstring>
+#include <functional>
 #include <span>
 #include <string>
 #include <type_traits>
@@ -33,6 +35,49 @@ struct SingleProcess {
 };
 
 static_assert(Collective<SingleProcess>);
+
+/// Any meld::Collective, chosen at run time (type-erased): for code that is not templated on the
+/// process model, such as a HybridSolver whose stages are shared among processes. It always takes
+/// the several-process code paths (`distributed`), which are correct, if a little slower, on one.
+class AnyCollective {
+ public:
+  static constexpr bool distributed = true;
+
+  AnyCollective() : AnyCollective(SingleProcess{}) {}
+  template <Collective C>
+  requires(!std::same_as<std::remove_cvref_t<C>, AnyCollective>) explicit AnyCollective(C c)
+      : rank_(c.rank()),
+        size_(c.size()),
+        sum_([c](std::span<double> x) { c.sum(x); }),
+        gather_([c](std::vector<char> v) { return c.all_gather(std::move(v)); }) {}
+
+  int rank() const { return rank_; }
+  int size() const { return size_; }
+  void sum(std::span<double> x) const { sum_(x); }
+  /// Every process's `mine`, concatenated in rank order (sent as bytes).
+  template <class T>
+  std::vector<T> all_gather(std::vector<T> mine) const {
+    static_assert(std::is_trivially_copyable_v<T>,
+                  "AnyCollective::all_gather sends the bytes of its elements");
+    if constexpr (std::is_same_v<T, char>) {
+      return gather_(std::move(mine));
+    } else {
+      std::vector<char> bytes(mine.size() * sizeof(T));
+      if (!bytes.empty()) std::memcpy(bytes.data(), mine.data(), bytes.size());
+      const std::vector<char> all = gather_(std::move(bytes));
+      std::vector<T> out(all.size() / sizeof(T));
+      if (!out.empty()) std::memcpy(out.data(), all.data(), out.size() * sizeof(T));
+      return out;
+    }
+  }
+
+ private:
+  int rank_ = 0, size_ = 1;
+  std::function<void(std::span<double>)> sum_;
+  std::function<std::vector<char>(std::vector<char>)> gather_;
+};
+
+static_assert(Collective<AnyCollective>);
 
 /// Run `f` on every process of `comm` and raise on all of them if it raised on any: the message of
 /// the lowest rank that failed (with its rank when there are several processes). With one process

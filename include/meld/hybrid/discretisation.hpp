@@ -10,6 +10,7 @@
 #include <meld/adapt/error_estimate.hpp>
 #include <meld/assemble/assembler.hpp>
 #include <meld/assemble/point_table.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/parallel_errors.hpp>
@@ -127,9 +128,15 @@ class HybridDiscretisation {
   /// Build the tables of `layout` (DESIGN 4, 5): FE points of the FE elements, the EFG zone of the
   /// EFG cells with its Voronoi spacing and supports, EFG points (with VCI when `p.vci`), and the
   /// essential-face checks of the conditions `bcs` (their node sets name the face sets checked).
+  ///
+  /// With `mine` (one flag per cell) only the points of those cells are built: one process's share
+  /// of a distributed discretisation, built collectively over `comm` (build_point_tables), whose
+  /// other processes pass the same layout with their own cells; the mesh and the EFG zone are
+  /// whole on every process.
   HybridDiscretisation(Discretisation<Dim> layout, const Family& family, const DiscretisationParams& p,
-                       std::span<const Dirichlet<Dim>> bcs)
-      : layout_(std::move(layout)), family_(family), params_(p) {
+                       std::span<const Dirichlet<Dim>> bcs, const std::vector<char>* mine = nullptr,
+                       const AnyCollective* comm = nullptr)
+      : layout_(std::move(layout)), family_(family), params_(p), shared_(mine != nullptr) {
     const Index nc = layout_.mesh.num_cells();
     if (static_cast<Index>(layout_.is_efg.size()) != nc || static_cast<Index>(layout_.level.size()) != nc)
       raise("discretisation: one zone flag and one level per cell needed, got ", layout_.is_efg.size(),
@@ -140,7 +147,11 @@ class HybridDiscretisation {
     for (Index c : fe)
       for (Index I : layout_.mesh.cells[static_cast<std::size_t>(c)]) on_fe_[static_cast<std::size_t>(I)] = 1;
     efg_ = std::make_unique<EfgZone<Dim>>(layout_.mesh, efg, p.dmax);
-    build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_);
+    if (mine)
+      build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_, mine,
+                              comm ? *comm : AnyCollective());
+    else
+      build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_);
     check_essential_faces(bcs);
   }
 
@@ -163,6 +174,8 @@ class HybridDiscretisation {
   /// Integration points of both zones (FE first, then EFG), and the F-bar centres (nullptr: no F-bar).
   const PointTable<Dim>& points() const { return points_; }
   const PointTable<Dim>* fbar_centres() const { return params_.fbar ? &centres_ : nullptr; }
+  /// Whether this holds one process's share of the points (the constructor's `mine`).
+  bool shared() const { return shared_; }
   /// Essential conditions on faces that are not on the convex hull of the EFG nodes reaching them.
   const std::vector<std::string>& warnings() const { return warnings_; }
 
@@ -513,6 +526,7 @@ class HybridDiscretisation {
   Discretisation<Dim> layout_;
   Family family_;
   DiscretisationParams params_;
+  bool shared_ = false;      // the points of some cells only (one process's share)
   std::vector<char> on_fe_;  // node is a corner of an FE element
   PointTable<Dim> points_, centres_;
   std::unique_ptr<EfgZone<Dim>> efg_;

@@ -5,6 +5,7 @@
 /// builds the next stage beside the current one and either takes it or drops it: a failed
 /// adaptation leaves the current stage exactly as it was (nothing is rebuilt).
 
+#include <meld/core/collective.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/hybrid/discretisation.hpp>
@@ -90,6 +91,16 @@ double volume_stabilisation_scale(const Material& m) {
     return 0.0;
 }
 
+/// One process's share of a stage of a distributed run (HybridSolver::share): the processes it
+/// shares the stage with, the cells whose points it builds and assembles (one flag per cell), and
+/// its part of the distributed linear solver for the stage's DOF map.
+template <int Dim, class Solver>
+struct StageShare {
+  AnyCollective comm;
+  std::vector<char> mine;
+  std::function<Solver(const DofMap<Dim>&)> solver;
+};
+
 /// A stage: discretisation + engine + start of the current step. Not copyable or movable (the
 /// engine holds pointers into the discretisation's tables); held by std::unique_ptr.
 template <int Dim, ShapeFunctionFamily Family, ConstitutiveModel Material, LinearSolver Solver>
@@ -100,16 +111,22 @@ class HybridStage {
 
   /// Build the discretisation of `layout` and an engine on it with the conditions `conditions`
   /// (their node sets are taken from the layout's mesh, so a refined mesh's new boundary nodes are
-  /// included).
+  /// included). With `share`, this process's share of it (collective over `share->comm`): the
+  /// points of its cells, a Newton engine whose forces are summed over the processes
+  /// (StaticSolver::distribute) and the share's linear solver.
   HybridStage(Discretisation<Dim> layout, const Family& family, const DiscretisationParams& dp,
               const std::vector<Dirichlet<Dim>>& conditions, const Material& material,
-              const typename Solver::Params& solver, const NewtonParams& newton)
+              const typename Solver::Params& solver, const NewtonParams& newton,
+              const StageShare<Dim, Solver>* share = nullptr)
       : bcs_(on_mesh(conditions, layout.mesh)),
-        disc_(std::move(layout), family, dp, bcs_),
+        disc_(std::move(layout), family, dp, bcs_, share ? &share->mine : nullptr,
+              share ? &share->comm : nullptr),
         engine_(disc_.points(), disc_.fbar_centres(), make_dof_map<Dim>(disc_.num_nodes(), bcs_), bcs_,
-                disc_.mesh().nodes, material, Solver(solver), newton) {
+                disc_.mesh().nodes, material,
+                share ? share->solver(make_dof_map<Dim>(disc_.num_nodes(), bcs_)) : Solver(solver), newton) {
     const double s = volume_stabilisation_scale(material);
     engine_.set_volume_stabilisation(dp.fe_stabilisation * s, dp.efg_stabilisation * s);
+    if (share) engine_.distribute(share->comm);
   }
 
   HybridStage(const HybridStage&) = delete;

@@ -11,7 +11,7 @@
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/efg/efg_zone.hpp>
-#include <meld/efg/point_tables.hpp>
+#include <meld/hybrid/discretisation.hpp>
 #include <meld/io/discretisation.hpp>
 #include <meld/parallel/partition.hpp>
 
@@ -34,7 +34,7 @@ class RankDiscretisation {
   template <Collective Comm>
   RankDiscretisation(const Discretisation<Dim>& layout, Partition partition, const Family& family,
                      const DiscretisationParams& p, const Comm& comm)
-      : partition_(std::move(partition)), family_(family), params_(p), rank_(comm.rank()) {
+      : partition_(std::move(partition)), rank_(comm.rank()) {
     // Every rank checks the same data, so a refusal is the same everywhere (no collective yet).
     if (partition_.parts != comm.size())
       raise("distributed discretisation: a partition into ", partition_.parts, " parts for ", comm.size(),
@@ -43,14 +43,12 @@ class RankDiscretisation {
     if (static_cast<Index>(layout.is_efg.size()) != nc || static_cast<Index>(layout.level.size()) != nc)
       raise("distributed discretisation: one zone flag and one level per cell needed, got ",
             layout.is_efg.size(), " and ", layout.level.size(), " for ", nc, " cells");
-    layout_ = {renumbered(layout.mesh, partition_), layout.is_efg, layout.level};
-    std::vector<Index> efg;
-    for (Index c = 0; c < nc; ++c)
-      if (layout_.is_efg[static_cast<std::size_t>(c)]) efg.push_back(c);
-    efg_ = std::make_unique<EfgZone<Dim>>(layout_.mesh, std::move(efg), p.dmax);
     const auto mine = partition_.cell_mask(rank_);
-    build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_, &mine, comm);
-    ghosts_ = ghost_layer(layout_.mesh, partition_, rank_, layout_.is_efg, *efg_);
+    const AnyCollective any(comm);
+    disc_ = std::make_unique<HybridDiscretisation<Dim, Family>>(
+        Discretisation<Dim>{renumbered(layout.mesh, partition_), layout.is_efg, layout.level}, family, p,
+        std::span<const Dirichlet<Dim>>(), &mine, &any);
+    ghosts_ = ghost_layer(disc_->mesh(), partition_, rank_, disc_->layout().is_efg, disc_->efg_zone());
   }
 
   RankDiscretisation(const RankDiscretisation&) = delete;
@@ -58,30 +56,28 @@ class RankDiscretisation {
 
   /// The layout in the partition's node numbering (the same on every rank): a one-process
   /// HybridDiscretisation of it has the same equations.
-  const Discretisation<Dim>& layout() const { return layout_; }
-  const Mesh<Dim>& mesh() const { return layout_.mesh; }
+  const Discretisation<Dim>& layout() const { return disc_->layout(); }
+  const Mesh<Dim>& mesh() const { return disc_->mesh(); }
   const Partition& partition() const { return partition_; }
-  const DiscretisationParams& params() const { return params_; }
+  const DiscretisationParams& params() const { return disc_->params(); }
   int rank() const { return rank_; }
-  Index num_nodes() const { return layout_.mesh.num_nodes(); }
+  Index num_nodes() const { return disc_->num_nodes(); }
   /// The cells of this rank, ascending.
   std::vector<Index> cells() const { return partition_.cells_of(rank_); }
-  const EfgZone<Dim>& efg_zone() const { return *efg_; }
+  const EfgZone<Dim>& efg_zone() const { return disc_->efg_zone(); }
   /// The integration points of this rank's cells (FE first, then EFG, each in cell order) and the
   /// F-bar centres of its FE elements (nullptr: no F-bar).
-  const PointTable<Dim>& points() const { return points_; }
-  const PointTable<Dim>* fbar_centres() const { return params_.fbar ? &centres_ : nullptr; }
+  const PointTable<Dim>& points() const { return disc_->points(); }
+  const PointTable<Dim>* fbar_centres() const { return disc_->fbar_centres(); }
+  /// The rank's share as a discretisation (its tables those of the rank's cells).
+  const HybridDiscretisation<Dim, Family>& discretisation() const { return *disc_; }
   /// The nodes this rank owns and the ghosts its points read.
   const GhostLayer& ghosts() const { return ghosts_; }
 
  private:
   Partition partition_;
-  Family family_;
-  DiscretisationParams params_;
   int rank_ = 0;
-  Discretisation<Dim> layout_;
-  std::unique_ptr<EfgZone<Dim>> efg_;
-  PointTable<Dim> points_, centres_;
+  std::unique_ptr<HybridDiscretisation<Dim, Family>> disc_;
   GhostLayer ghosts_;
 };
 
