@@ -150,3 +150,43 @@ meld_cli_test(NAME "shape_functions: a NaN point" PROGRAM shape_functions
 meld_cli_test(NAME "shape_functions: no point converges, no perfect partition of unity printed"
               SHELL "${shapes} --output out --nodes ${cli_inputs}/square.csv --points ${cli_inputs}/outside_only.csv > sf_summary.txt || grep -q 'no converged point to check' sf_summary.txt && ! grep -q 'sum N - 1' sf_summary.txt && exit 3"
               STATUS 3 STDERR "shape_functions: error: 1 of 1 points failed \\(too_few_nodes 1\\)")
+
+# Runs over several processes (issue 15): the fixed all-FE plate, the coupled plate (an EFG corner
+# region across the partition) and the fixed footing under mpiexec with 1, 2 and 3 processes give
+# the one-process run's reaction.csv (reactions within 1e-8 relative); rank 0 alone prints. A run
+# that cannot go on over several processes (adaptive, a linear solver that fails every step) ends
+# with one error line and a non-zero exit status, never a hang. Only where PETSc, an mpiexec and
+# python3 (the comparison) are found.
+find_package(Python3 QUIET COMPONENTS Interpreter)
+if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
+  execute_process(COMMAND ${MPIEXEC_EXECUTABLE} --version OUTPUT_VARIABLE mpiexec_version ERROR_QUIET)
+  set(mpi_flags "")
+  if(mpiexec_version MATCHES "Open MPI|OpenRTE")
+    set(mpi_flags "--allow-run-as-root|--oversubscribe|--bind-to|none")
+  endif()
+  function(meld_mpi_test name program mode ranks args)
+    cmake_parse_arguments(T "" "STDERR" "" ${ARGN})
+    string(MAKE_C_IDENTIFIER "${name}" dir)
+    add_test(NAME "cli mpi: ${name}"
+             COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:${program}> "-DARGS=${args}" -DMODE=${mode}
+                     -DRANKS=${ranks} -DMPIEXEC=${MPIEXEC_EXECUTABLE} "-DMPIFLAGS=${mpi_flags}"
+                     -DPYTHON=${Python3_EXECUTABLE} -DDIR=${cli_work}/mpi_${dir} "-DSTDERR=${T_STDERR}"
+                     -P ${CMAKE_CURRENT_SOURCE_DIR}/run_mpi.cmake)
+    set_tests_properties("cli mpi: ${name}" PROPERTIES LABELS "cli;mpi" PROCESSORS ${ranks} TIMEOUT 600
+                         FIXTURES_REQUIRED meld_mpiexec
+                         ENVIRONMENT "OMP_NUM_THREADS=1;OMPI_MCA_mpi_yield_when_idle=1")
+  endfunction()
+  foreach(ranks 1 2 3)
+    meld_mpi_test("plate --no-adapt on ${ranks} processes: the one-process reactions" plate_with_hole compare
+                  ${ranks} "--steps|4|--no-adapt|--no-vtu")
+    meld_mpi_test("coupled plate --efg-region on ${ranks} processes: the one-process reactions" plate_with_hole
+                  compare ${ranks} "--steps|3|--no-adapt|--no-vtu|--efg-region|0,0,-1,0.8,0.8,1")
+  endforeach()
+  meld_mpi_test("footing --no-adapt on 2 processes: the one-process reactions" footing_vertical_cut compare 2
+                "--steps|3|--no-adapt|--no-vtu")
+  meld_mpi_test("plate adaptive on 2 processes: refused with one line" plate_with_hole fail 2 "--steps|2|--no-vtu"
+                STDERR "plate_with_hole: error: --no-adapt is needed \\(a run over 2 processes, mpirun\\)")
+  meld_mpi_test("plate on 3 processes whose linear solves all fail: one line, no hang" plate_with_hole fail 3
+                "--steps|2|--no-adapt|--no-vtu|-meld_method|gamg|-meld_ksp_max_it|1"
+                STDERR "plate_with_hole: error: step 1 .*no convergence after")
+endif()

@@ -218,6 +218,7 @@ meld::io::StepRecorder Restart::recorder(meld::io::RecorderOptions out) const {
 }
 
 void Restart::save(const Solver& solver, const meld::io::StepRecorder& recorder, int step) const {
+  if (solver.shared()) return;  // no checkpoints of a run over several processes yet (main() says so)
   doing("writing the restart state of step " + std::to_string(step));
   meld::io::RestartState<3> s;
   s.problem = problem_;
@@ -390,15 +391,56 @@ int study(const Options& base, const std::function<RunResult(const Options&)>& r
 
 }  // namespace
 
+namespace {
+
+int& process_count() {
+  static int n = 1;
+  return n;
+}
+
+// A run over several processes: what it cannot do yet is refused on every process alike, before
+// anything is built; "auto" takes petsc; the processes other than rank 0 print nothing.
+Options for_processes(Options o) {
+  if (process_count() == 1) return o;
+  const std::string why = " (a run over " + std::to_string(process_count()) + " processes, mpirun)";
+  if (o.adapt)
+    meld::raise("--no-adapt is needed", why, ": the adaptive loop runs on one process only for now");
+  if (o.study) meld::raise("--study runs on one process only", why);
+  if (!o.restart.empty()) meld::raise("--restart runs on one process only", why);
+  if (o.write_fields || !o.reference.empty())
+    meld::raise("--write-fields and --reference run on one process only", why);
+  if (o.vtu)
+    meld::raise("--no-vtu is needed", why,
+                ": the VTU output of several processes (a piece per process) is not written yet");
+  if (o.solver == "auto") o.solver = "petsc";
+  if (o.solver != "petsc")
+    meld::raise("--solver ", o.solver, " runs on one process only", why, ": use --solver petsc");
+  if (process_rank() != 0) o.quiet = true;
+  return o;
+}
+
+}  // namespace
+
+int processes() { return process_count(); }
+
+void share([[maybe_unused]] Solver& solver) {
+#if defined(MELD_HAVE_PETSC)
+  if (process_count() > 1) solver.share(PETSC_COMM_WORLD);
+#endif
+}
+
 int main(int argc, char** argv, const Options& defaults, const meld::io::RecorderOptions& labels,
          const std::function<RunResult(const Options&)>& run) {
   return guarded(argv[0], [&] {
     doing("reading the command line");
-    const Options o = parse(argc, argv, defaults);
+    Options o = parse(argc, argv, defaults);
 #if defined(MELD_HAVE_PETSC)
     // PETSc for the whole run (--solver petsc), with the PETSc options of the command line.
     doing("starting PETSc");
     const meld::PetscSession petsc(o.petsc);
+    MPI_Comm_rank(PETSC_COMM_WORLD, &process_rank());
+    MPI_Comm_size(PETSC_COMM_WORLD, &process_count());
+    o = for_processes(std::move(o));
 #endif
     if (!o.study) {
       run(o);

@@ -85,6 +85,12 @@ class Restart {
   std::optional<meld::io::RestartState<3>> state_;
 };
 
+/// The processes of the run (`mpirun -np P`, in a build with PETSc; 1 otherwise).
+int processes();
+/// With several processes: share the analysis of `solver` among them (RuntimeHybridSolver::share;
+/// main() has checked the options). After the solver is made, before its discretisation is built.
+void share(Solver& solver);
+
 /// The first line of a run: the discretisation and the choices made.
 void print_header(const Options& o, const std::string& name, const Solver& solver);
 /// The progress line of a step (DESIGN.md 10.3), and with --verbose Newton's residuals.

@@ -33,7 +33,15 @@ inline std::string& activity() {
 inline void doing(const std::string& what) { activity() = meld::detail::printable(what); }
 
 /// The line `program: error: message` on stderr, the message made printable.
+/// This process's rank in a run over several processes (mpirun; 0 otherwise): only rank 0 prints.
+inline int& process_rank() {
+  static int rank = 0;
+  return rank;
+}
+
 inline void print_error(const char* program, const std::string& message) {
+  // A run over several processes raises its errors on every process alike: rank 0 tells.
+  if (process_rank() != 0) return;
   const std::string line = std::string(program) + ": error: " + meld::detail::printable(message) + "\n";
   std::fputs(line.c_str(), stderr);
 }

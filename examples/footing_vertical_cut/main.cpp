@@ -74,6 +74,7 @@ example::RunResult run(const example::Options& o) {
       meld::raise("--efg-region: no element centroid lies in the box");
   }
   example::Solver solver(std::move(start), params);
+  example::share(solver);  // under mpirun: each process builds and assembles its own cells
 
   // 5. Boundary conditions: rollers on x = 4 and y = 4, the base fixed, and the footing's nodes
   //    pushed down; their horizontal components stay free (no friction under the footing).
@@ -94,6 +95,7 @@ example::RunResult run(const example::Options& o) {
   meld::io::RecorderOptions out = labels();
   out.directory = o.output;
   out.vtu = o.vtu;
+  out.write = example::process_rank() == 0;  // under mpirun, the first process writes
   out.series = o.adapt ? "meld (adaptive)" : "meld (fixed discretisation)";
   meld::io::StepRecorder recorder = restart.recorder(out);
   example::FieldStudy fields(o);

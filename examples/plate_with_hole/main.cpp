@@ -85,6 +85,7 @@ example::RunResult run(const example::Options& o) {
       meld::raise("--efg-region: no element centroid lies in the box");
   }
   example::Solver solver(std::move(start), params);
+  example::share(solver);  // under mpirun: each process builds and assembles its own cells
 
   // 5. Boundary conditions, plain data: u_k = amplitude * lambda on a node set (0: fixed). Then the
   //    discretisation is built (tables, supports, sparsity): zones and conditions are fixed now.
@@ -104,6 +105,7 @@ example::RunResult run(const example::Options& o) {
   meld::io::RecorderOptions out = labels();
   out.directory = o.output;
   out.vtu = o.vtu;
+  out.write = example::process_rank() == 0;  // under mpirun, the first process writes
   out.series = o.adapt ? "meld (adaptive)" : "meld (fixed discretisation)";
   meld::io::StepRecorder recorder = restart.recorder(out);
   example::FieldStudy fields(o);

@@ -373,9 +373,18 @@ class HybridSolver {
     return built_discretisation().point_fields(material_, displacement(), states());
   }
   /// Volume averages over each cell of its integration points' effective plastic strain (row 0)
-  /// and von Mises stress (row 1), 2 x cells.
+  /// and von Mises stress (row 1), 2 x cells. Shared among processes: collective, every process's
+  /// cells gathered (each process gets every cell).
   Eigen::MatrixXd cell_fields() const {
-    return built_discretisation().field_averages(material_, displacement(), states(), false).second;
+    Eigen::MatrixXd f =
+        built_discretisation().field_averages(material_, displacement(), states(), false).second;
+    if (sharing_) {
+      const auto mine = partition_.cell_mask(sharing_->comm.rank());
+      for (Eigen::Index c = 0; c < f.cols(); ++c)
+        if (!mine[static_cast<std::size_t>(c)]) f.col(c).setZero();
+      sharing_->comm.sum(std::span<double>(f.data(), static_cast<std::size_t>(f.size())));
+    }
+    return f;
   }
   /// The fields the VTU output writes (io::write_solution_vtu).
   io::SolutionFields<Dim> solution_fields() const {

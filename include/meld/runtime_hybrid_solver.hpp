@@ -17,6 +17,7 @@
 #include <meld/approx/mls.hpp>
 #include <meld/approx/weight.hpp>
 #include <meld/hybrid_solver.hpp>
+#include <meld/parallel/petsc_sharing.hpp>
 #include <meld/solve/solver_choice.hpp>
 
 #include <filesystem>
@@ -90,6 +91,14 @@ class RuntimeHybridSolver {
   const Variant& bundle() const { return v_; }
 
   void prescribe(std::span<const BoundaryCondition> bcs);
+#if defined(MELD_HAVE_PETSC)
+  /// Share the analysis among the processes of `comm` (HybridSolver::share with
+  /// meld::petsc_sharing). Raises meld::Error unless the bundle's linear solver is petsc. Before
+  /// build(); collective from there on.
+  void share(MPI_Comm comm);
+#endif
+  /// Whether the analysis is shared among processes (HybridSolver::shared).
+  bool shared() const;
   void build();
   /// HybridSolver::checkpoint and HybridSolver::restore (instead of build()).
   Checkpoint<Dim> checkpoint() const;
@@ -170,6 +179,22 @@ std::string_view RuntimeHybridSolver<Dim, Material, Weight>::solver_name() const
 template <int Dim, ConstitutiveModel Material, class Weight>
 void RuntimeHybridSolver<Dim, Material, Weight>::prescribe(std::span<const BoundaryCondition> bcs) {
   visit([&](auto& h) { h.prescribe(bcs); });
+}
+#if defined(MELD_HAVE_PETSC)
+template <int Dim, ConstitutiveModel Material, class Weight>
+void RuntimeHybridSolver<Dim, Material, Weight>::share(MPI_Comm comm) {
+  visit([&]<class H>(H& h) {
+    if constexpr (std::is_same_v<typename H::LinearSolverPolicy, Petsc>)
+      h.share(petsc_sharing<H>(comm));
+    else
+      raise("a run over several processes needs the linear solver petsc (--solver petsc), not '",
+            H::LinearSolverPolicy::name, "'");
+  });
+}
+#endif
+template <int Dim, ConstitutiveModel Material, class Weight>
+bool RuntimeHybridSolver<Dim, Material, Weight>::shared() const {
+  return visit([](const auto& h) { return h.shared(); });
 }
 template <int Dim, ConstitutiveModel Material, class Weight>
 void RuntimeHybridSolver<Dim, Material, Weight>::build() {

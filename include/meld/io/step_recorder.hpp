@@ -48,6 +48,9 @@ struct RecorderOptions {
   std::string series = "meld";      ///< legend of the curve in reaction.svg
   std::string x_label = "displacement", y_label = "reaction";
   SvgView view{};  ///< how the SVG pictures of the body look at it
+  /// false: keep the rows and write nothing (the other processes of a run shared among
+  /// processes, whose first process writes); the collective calls (finish()'s fields) still run
+  bool write = true;
 };
 
 /// Records a run step by step.
@@ -90,6 +93,7 @@ class StepRecorder {
     row.fe_elements = solver.num_fe_cells();
     row.efg_cells = solver.num_efg_cells();
     rows_.push_back(row);
+    if (!o_.write) return;
     write_tables();
     if (adapted) {
       const auto file = o_.directory / numbered("discretisation_step_", row.step, ".txt");
@@ -119,8 +123,9 @@ class StepRecorder {
   template <class Hybrid>
   void finish_pictures(const Hybrid& solver) {
     const int step = rows_.empty() ? 0 : rows_.back().step;
+    const Eigen::MatrixXd cells = solver.cell_fields();  // collective on a shared solver
+    if (!o_.write) return;
     write_zones(solver, o_.directory / "zones.svg", step);
-    const Eigen::MatrixXd cells = solver.cell_fields();
     std::vector<double> eps_p(static_cast<std::size_t>(cells.cols()));
     for (std::size_t c = 0; c < eps_p.size(); ++c) eps_p[c] = cells(0, static_cast<Eigen::Index>(c));
     Eigen::Matrix3Xd x = solver.mesh().nodes;

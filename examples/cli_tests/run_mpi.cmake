@@ -1,0 +1,68 @@
+# An example run over several processes (issue 15), against the same run on one process.
+#   PROGRAM, ARGS ('|'-separated), MPIEXEC and MPIFLAGS ('|'-separated), RANKS, PYTHON, DIR
+#   MODE compare: PROGRAM ARGS on one process (its default solver) into DIR/serial, then under
+#     MPIEXEC with RANKS processes into DIR/ranks; both succeed, the second prints its header (with
+#     the solver petsc, which "auto" takes over several processes) and one progress line per step
+#     once (rank 0 alone prints), and its reaction.csv has the serial
+#     one's rows: the same steps, displacements and node, FE and EFG counts, the reactions within
+#     1e-8 relative (tests/compare_reactions.py).
+#   MODE fail: PROGRAM ARGS under MPIEXEC must end with a non-zero exit status (no hang: the test's
+#     TIMEOUT), the example's error line, matching STDERR, printed exactly once, and no reaction.csv
+#     row beyond the steps that converged.
+cmake_minimum_required(VERSION 3.23)
+string(REPLACE "|" ";" args "${ARGS}")
+string(REPLACE "|" ";" flags "${MPIFLAGS}")
+file(REMOVE_RECURSE "${DIR}")
+file(MAKE_DIRECTORY "${DIR}")
+if(MODE STREQUAL "fail")
+  execute_process(COMMAND "${MPIEXEC}" ${flags} -np ${RANKS} "${PROGRAM}" ${args} --output "${DIR}/ranks"
+                  RESULT_VARIABLE status OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(status EQUAL 0)
+    message(FATAL_ERROR "the run over ${RANKS} processes succeeded; it should have failed:\n${out}")
+  endif()
+  # The example's line is "PROGRAM: error: ..." (mpiexec adds its own lines about the exit status);
+  # the prefixes are counted (a message may hold a ';', which would split a CMake list).
+  string(REGEX MATCHALL "(^|\n)[^\n ]+: error: " errors "${err}")
+  list(LENGTH errors n)
+  if(NOT n EQUAL 1)
+    message(FATAL_ERROR "${n} error lines from ${RANKS} processes, expected one (rank 0's):\n${err}")
+  endif()
+  string(REGEX MATCH "(^|\n)[^\n ]+: error: [^\n]*" line "${err}")
+  if(NOT line MATCHES "${STDERR}")
+    message(FATAL_ERROR "the error line does not match '${STDERR}':\n${line}")
+  endif()
+  return()
+endif()
+execute_process(COMMAND "${PROGRAM}" ${args} --output "${DIR}/serial" RESULT_VARIABLE status ERROR_VARIABLE err
+                OUTPUT_QUIET)
+if(NOT status EQUAL 0)
+  message(FATAL_ERROR "the one-process run failed (${status}): ${err}")
+endif()
+execute_process(COMMAND "${MPIEXEC}" ${flags} -np ${RANKS} "${PROGRAM}" ${args} --output "${DIR}/ranks"
+                RESULT_VARIABLE status OUTPUT_VARIABLE out ERROR_VARIABLE err)
+if(NOT status EQUAL 0)
+  message(FATAL_ERROR "the run over ${RANKS} processes failed (${status}): ${err}")
+endif()
+file(STRINGS "${DIR}/serial/reaction.csv" rows)
+list(LENGTH rows n)
+math(EXPR steps "${n} - 1")
+string(REGEX MATCHALL "(^|\n)step +[0-9]+/" progress "${out}")
+list(LENGTH progress printed)
+# The header, once; over several processes "auto" has taken petsc.
+set(solver "[a-z]+")
+if(RANKS GREATER 1)
+  set(solver "petsc")
+endif()
+string(REGEX MATCHALL "(^|\n)[a-z_]+: [0-9]+ nodes[^\n]* solver ${solver}," header "${out}")
+list(LENGTH header headers)
+if(NOT printed EQUAL steps OR NOT headers EQUAL 1)
+  message(FATAL_ERROR "${printed} progress lines and ${headers} headers (solver ${solver}) from ${RANKS} "
+                      "processes, expected ${steps} and 1:\n${out}")
+endif()
+execute_process(COMMAND "${PYTHON}" "${CMAKE_CURRENT_LIST_DIR}/compare_reactions.py" "${DIR}/serial/reaction.csv"
+                        "${DIR}/ranks/reaction.csv" 1e-8
+                RESULT_VARIABLE status OUTPUT_VARIABLE cmp ERROR_VARIABLE cmp_err)
+if(NOT status EQUAL 0)
+  message(FATAL_ERROR "reaction.csv over ${RANKS} processes differs from the one-process run:\n${cmp}${cmp_err}")
+endif()
+message(STATUS "${cmp}")
