@@ -164,13 +164,24 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
   if(mpiexec_version MATCHES "Open MPI|OpenRTE")
     set(mpi_flags "--allow-run-as-root|--oversubscribe|--bind-to|none")
   endif()
+  # A Python whose VTK reads the pieces back (Debian's python3-vtk9 lives in /usr/bin/python3, which
+  # a pyenv or venv python3 earlier on PATH may hide).
+  set(vtk_python "")
+  foreach(py ${Python3_EXECUTABLE} /usr/bin/python3)
+    execute_process(COMMAND ${py} -c "import vtk" RESULT_VARIABLE no_vtk OUTPUT_QUIET ERROR_QUIET)
+    if(no_vtk EQUAL 0)
+      set(vtk_python ${py})
+      break()
+    endif()
+  endforeach()
   function(meld_mpi_test name program mode ranks args)
     cmake_parse_arguments(T "" "STDERR" "" ${ARGN})
     string(MAKE_C_IDENTIFIER "${name}" dir)
     add_test(NAME "cli mpi: ${name}"
              COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:${program}> "-DARGS=${args}" -DMODE=${mode}
                      -DRANKS=${ranks} -DMPIEXEC=${MPIEXEC_EXECUTABLE} "-DMPIFLAGS=${mpi_flags}"
-                     -DPYTHON=${Python3_EXECUTABLE} -DDIR=${cli_work}/mpi_${dir} "-DSTDERR=${T_STDERR}"
+                     -DPYTHON=${Python3_EXECUTABLE} -DVTK_PYTHON=${vtk_python} -DDIR=${cli_work}/mpi_${dir}
+                     "-DSTDERR=${T_STDERR}"
                      -P ${CMAKE_CURRENT_SOURCE_DIR}/run_mpi.cmake)
     set_tests_properties("cli mpi: ${name}" PROPERTIES LABELS "cli;mpi" PROCESSORS ${ranks} TIMEOUT 600
                          FIXTURES_REQUIRED meld_mpiexec
@@ -184,6 +195,10 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
   endforeach()
   meld_mpi_test("footing --no-adapt on 2 processes: the one-process reactions" footing_vertical_cut compare 2
                 "--steps|3|--no-adapt|--no-vtu")
+  if(vtk_python)
+    meld_mpi_test("coupled plate on 3 processes: the VTU pieces and their .pvtu hold the one-process solution"
+                  plate_with_hole compare 3 "--steps|2|--no-adapt|--efg-region|0,0,-1,0.8,0.8,1")
+  endif()
   meld_mpi_test("plate adaptive on 2 processes: refused with one line" plate_with_hole fail 2 "--steps|2|--no-vtu"
                 STDERR "plate_with_hole: error: --no-adapt is needed \\(a run over 2 processes, mpirun\\)")
   meld_mpi_test("plate on 3 processes whose linear solves all fail: one line, no hang" plate_with_hole fail 3

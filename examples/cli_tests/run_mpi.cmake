@@ -5,7 +5,8 @@
 #     the solver petsc, which "auto" takes over several processes) and one progress line per step
 #     once (rank 0 alone prints), and its reaction.csv has the serial
 #     one's rows: the same steps, displacements and node, FE and EFG counts, the reactions within
-#     1e-8 relative (tests/compare_reactions.py).
+#     1e-8 relative (compare_reactions.py); with VTU output, the last step's .pvtu (a piece per
+#     process) holds the one-process VTU's cells and fields to 1e-8 (compare_vtu.py, VTK's readers).
 #   MODE fail: PROGRAM ARGS under MPIEXEC must end with a non-zero exit status (no hang: the test's
 #     TIMEOUT), the example's error line, matching STDERR, printed exactly once, and no reaction.csv
 #     row beyond the steps that converged.
@@ -66,3 +67,28 @@ if(NOT status EQUAL 0)
   message(FATAL_ERROR "reaction.csv over ${RANKS} processes differs from the one-process run:\n${cmp}${cmp_err}")
 endif()
 message(STATUS "${cmp}")
+# With VTU output (and VTK_PYTHON, a Python with VTK): the last step's file of the one-process run
+# against the last index over the processes (a .pvtu over one piece per process), read by VTK.
+if(DEFINED VTK_PYTHON AND NOT VTK_PYTHON STREQUAL "" AND NOT ARGS MATCHES "--no-vtu")
+  file(GLOB serial_files "${DIR}/serial/*_[0-9][0-9][0-9].vtu")
+  file(GLOB parallel_files "${DIR}/ranks/*_[0-9][0-9][0-9].pvtu" "${DIR}/ranks/*_[0-9][0-9][0-9].vtu")
+  list(SORT serial_files)
+  list(SORT parallel_files)
+  list(LENGTH serial_files ns)
+  list(LENGTH parallel_files np)
+  if(NOT ns EQUAL steps OR NOT np EQUAL steps)
+    message(FATAL_ERROR "${ns} and ${np} VTU files for ${steps} steps")
+  endif()
+  list(GET serial_files -1 last_serial)
+  list(GET parallel_files -1 last_parallel)
+  if(RANKS GREATER 1 AND NOT last_parallel MATCHES "\\.pvtu$")
+    message(FATAL_ERROR "no .pvtu index over ${RANKS} processes: ${last_parallel}")
+  endif()
+  execute_process(COMMAND "${VTK_PYTHON}" "${CMAKE_CURRENT_LIST_DIR}/compare_vtu.py" "${last_serial}"
+                          "${last_parallel}" 1e-8
+                  RESULT_VARIABLE status OUTPUT_VARIABLE cmp ERROR_VARIABLE cmp_err)
+  if(NOT status EQUAL 0)
+    message(FATAL_ERROR "${last_parallel} does not hold the solution of ${last_serial}:\n${cmp}${cmp_err}")
+  endif()
+  message(STATUS "${cmp}")
+endif()

@@ -409,9 +409,6 @@ Options for_processes(Options o) {
   if (!o.restart.empty()) meld::raise("--restart runs on one process only", why);
   if (o.write_fields || !o.reference.empty())
     meld::raise("--write-fields and --reference run on one process only", why);
-  if (o.vtu)
-    meld::raise("--no-vtu is needed", why,
-                ": the VTU output of several processes (a piece per process) is not written yet");
   if (o.solver == "auto") o.solver = "petsc";
   if (o.solver != "petsc")
     meld::raise("--solver ", o.solver, " runs on one process only", why, ": use --solver petsc");

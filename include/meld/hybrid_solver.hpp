@@ -373,25 +373,40 @@ class HybridSolver {
     return built_discretisation().point_fields(material_, displacement(), states());
   }
   /// Volume averages over each cell of its integration points' effective plastic strain (row 0)
-  /// and von Mises stress (row 1), 2 x cells. Shared among processes: collective, every process's
-  /// cells gathered (each process gets every cell).
+  /// and von Mises stress (row 1), 2 x cells. Shared among processes: collective, over the points
+  /// of every process.
   Eigen::MatrixXd cell_fields() const {
-    Eigen::MatrixXd f =
-        built_discretisation().field_averages(material_, displacement(), states(), false).second;
-    if (sharing_) {
-      const auto mine = partition_.cell_mask(sharing_->comm.rank());
-      for (Eigen::Index c = 0; c < f.cols(); ++c)
-        if (!mine[static_cast<std::size_t>(c)]) f.col(c).setZero();
-      sharing_->comm.sum(std::span<double>(f.data(), static_cast<std::size_t>(f.size())));
-    }
-    return f;
+    return built_discretisation().field_averages(material_, displacement(), states(), false).second;
   }
   /// The fields the VTU output writes (io::write_solution_vtu).
   io::SolutionFields<Dim> solution_fields() const {
     return built_discretisation().solution_fields(material_, displacement(), states());
   }
-  void write_vtu(const std::filesystem::path& path) const {
-    io::write_solution_vtu<Dim>(path, discretisation(), solution_fields());
+  /// Write the VTU file of the current state to `path`; returns the file a series index (.pvd)
+  /// names. Shared among processes (collective): every process writes the piece of its own cells,
+  /// `<stem>_<rank>.vtu` beside `path`, and rank 0 the parallel index over them, `path` with the
+  /// extension .pvtu, which is returned (a write that fails on one process raises on all).
+  std::filesystem::path write_vtu(const std::filesystem::path& path) const {
+    const auto fields = solution_fields();  // collective on a shared solver
+    if (!sharing_) {
+      io::write_solution_vtu<Dim>(path, discretisation(), fields);
+      return path;
+    }
+    auto piece = [&](int r) {
+      return path.parent_path() / (path.stem().string() + "_" + std::to_string(r) + ".vtu");
+    };
+    const int rank = sharing_->comm.rank();
+    auto index = path;
+    index.replace_extension(".pvtu");
+    collectively(sharing_->comm, [&] {
+      const auto mine = partition_.cells_of(rank);
+      io::write_solution_vtu<Dim>(piece(rank), discretisation(), fields, mine);
+      if (rank != 0) return;
+      std::vector<std::string> pieces;
+      for (int r = 0; r < sharing_->comm.size(); ++r) pieces.push_back(piece(r).filename().string());
+      io::write_solution_pvtu(index, pieces);
+    });
+    return index;
   }
 
  private:

@@ -113,7 +113,8 @@ class RuntimeHybridSolver {
   const std::vector<std::string>& warnings() const;
   PointMatrix<Dim> nodal_displacements() const;
   Eigen::MatrixXd cell_fields() const;
-  void write_vtu(const std::filesystem::path& path) const;
+  /// HybridSolver::write_vtu: the file written for a series index (a .pvtu when shared).
+  std::filesystem::path write_vtu(const std::filesystem::path& path) const;
   HybridTimings timings() const;
   /// The error estimate of the last step, and the fields it is measured in (HybridSolver's).
   ErrorEstimate estimate_error() const;
@@ -249,8 +250,9 @@ Eigen::MatrixXd RuntimeHybridSolver<Dim, Material, Weight>::cell_fields() const 
   return visit([](const auto& h) { return h.cell_fields(); });
 }
 template <int Dim, ConstitutiveModel Material, class Weight>
-void RuntimeHybridSolver<Dim, Material, Weight>::write_vtu(const std::filesystem::path& path) const {
-  visit([&](const auto& h) { h.write_vtu(path); });
+std::filesystem::path RuntimeHybridSolver<Dim, Material, Weight>::write_vtu(
+    const std::filesystem::path& path) const {
+  return visit([&](const auto& h) { return h.write_vtu(path); });
 }
 template <int Dim, ConstitutiveModel Material, class Weight>
 HybridTimings RuntimeHybridSolver<Dim, Material, Weight>::timings() const {

@@ -31,6 +31,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
 #include <utility>
@@ -136,7 +137,8 @@ class HybridDiscretisation {
   HybridDiscretisation(Discretisation<Dim> layout, const Family& family, const DiscretisationParams& p,
                        std::span<const Dirichlet<Dim>> bcs, const std::vector<char>* mine = nullptr,
                        const AnyCollective* comm = nullptr)
-      : layout_(std::move(layout)), family_(family), params_(p), shared_(mine != nullptr) {
+      : layout_(std::move(layout)), family_(family), params_(p) {
+    if (mine) comm_ = comm ? *comm : AnyCollective();
     const Index nc = layout_.mesh.num_cells();
     if (static_cast<Index>(layout_.is_efg.size()) != nc || static_cast<Index>(layout_.level.size()) != nc)
       raise("discretisation: one zone flag and one level per cell needed, got ", layout_.is_efg.size(),
@@ -175,7 +177,7 @@ class HybridDiscretisation {
   const PointTable<Dim>& points() const { return points_; }
   const PointTable<Dim>* fbar_centres() const { return params_.fbar ? &centres_ : nullptr; }
   /// Whether this holds one process's share of the points (the constructor's `mine`).
-  bool shared() const { return shared_; }
+  bool shared() const { return comm_.has_value(); }
   /// Essential conditions on faces that are not on the convex hull of the EFG nodes reaching them.
   const std::vector<std::string>& warnings() const { return warnings_; }
 
@@ -316,7 +318,8 @@ class HybridDiscretisation {
 
   /// Integration-point values (`rows x points`) averaged over each cell (volume-weighted), and,
   /// when `at_nodes`, to the nodes (weighted by the points' non-negative shape-function values;
-  /// empty otherwise): `{nodes (rows x n), cells (rows x cells)}`.
+  /// empty otherwise): `{nodes (rows x n), cells (rows x cells)}`. On a share (the constructor's
+  /// `mine`): collective, over the points of every process, the same on each.
   std::pair<Eigen::MatrixXd, Eigen::MatrixXd> averages(const Eigen::MatrixXd& values, bool at_nodes) const {
     const Index nn = at_nodes ? num_nodes() : 0, nc = layout_.mesh.num_cells(), m = values.rows();
     Eigen::MatrixXd node = Eigen::MatrixXd::Zero(m, nn), cell = Eigen::MatrixXd::Zero(m, nc);
@@ -333,6 +336,15 @@ class HybridDiscretisation {
       const Index c = points_.cell[static_cast<std::size_t>(q)];
       cell.col(c) += w * values.col(q);
       cell_w[c] += w;
+    }
+    if (comm_) {  // a share: every process's points, summed before the division
+      const auto sum = [&](auto& x) {
+        comm_->sum(std::span<double>(x.data(), static_cast<std::size_t>(x.size())));
+      };
+      sum(node);
+      sum(cell);
+      sum(node_w);
+      sum(cell_w);
     }
     for (Index I = 0; I < nn; ++I) node.col(I) /= std::max(node_w[I], 1e-300);
     for (Index c = 0; c < nc; ++c) cell.col(c) /= std::max(cell_w[c], 1e-300);
@@ -526,8 +538,8 @@ class HybridDiscretisation {
   Discretisation<Dim> layout_;
   Family family_;
   DiscretisationParams params_;
-  bool shared_ = false;      // the points of some cells only (one process's share)
-  std::vector<char> on_fe_;  // node is a corner of an FE element
+  std::optional<AnyCollective> comm_;  // the points of some cells only: the processes that share them
+  std::vector<char> on_fe_;            // node is a corner of an FE element
   PointTable<Dim> points_, centres_;
   std::unique_ptr<EfgZone<Dim>> efg_;
   std::vector<std::string> warnings_;

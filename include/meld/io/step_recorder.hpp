@@ -93,6 +93,9 @@ class StepRecorder {
     row.fe_elements = solver.num_fe_cells();
     row.efg_cells = solver.num_efg_cells();
     rows_.push_back(row);
+    // Every process of a shared run writes its VTU piece (collective); the first writes the rest.
+    std::filesystem::path vtu;
+    if (o_.vtu) vtu = solver.write_vtu(o_.directory / numbered(o_.name + "_", row.step, ".vtu"));
     if (!o_.write) return;
     write_tables();
     if (adapted) {
@@ -101,11 +104,7 @@ class StepRecorder {
       stages_.emplace_back(row.step, file);
       write_zones(solver, o_.directory / numbered("zones_step_", row.step, ".svg"), row.step);
     }
-    if (o_.vtu) {
-      const std::string name = numbered(o_.name + "_", row.step, ".vtu");
-      solver.write_vtu(o_.directory / name);
-      pvd_.add(row.displacement, name);
-    }
+    if (o_.vtu) pvd_.add(row.displacement, vtu.filename());
   }
 
   /// The final pictures: `zones.svg` and `plastic_strain.svg` on the deformed body (true scale).

@@ -75,6 +75,29 @@ void write_vtu(const std::filesystem::path& path, const PointMatrix<Dim>& X,
   out.commit();
 }
 
+/// The parallel index (.pvtu) of the pieces `pieces` of one unstructured grid (file names
+/// relative to the index, as write_vtu writes them: Float64 points and fields), declaring the
+/// point and cell fields every piece holds (name, components). Written atomically.
+inline void write_pvtu(const std::filesystem::path& path, const std::vector<std::string>& pieces,
+                       const std::vector<std::pair<std::string, int>>& point_fields,
+                       const std::vector<std::pair<std::string, int>>& cell_fields) {
+  AtomicFile out(path);
+  auto& os = out.stream();
+  os << "<?xml version=\"1.0\"?>\n<VTKFile type=\"PUnstructuredGrid\" version=\"1.0\" "
+        "byte_order=\"LittleEndian\">\n<PUnstructuredGrid GhostLevel=\"0\">\n<PPointData>\n";
+  auto declare = [&](const std::pair<std::string, int>& f) {
+    os << "<PDataArray type=\"Float64\" Name=\"" << f.first << "\" NumberOfComponents=\"" << f.second
+       << "\"/>\n";
+  };
+  for (const auto& f : point_fields) declare(f);
+  os << "</PPointData>\n<PCellData>\n";
+  for (const auto& f : cell_fields) declare(f);
+  os << "</PCellData>\n<PPoints>\n<PDataArray type=\"Float64\" NumberOfComponents=\"3\"/>\n</PPoints>\n";
+  for (const auto& p : pieces) os << "<Piece Source=\"" << p << "\"/>\n";
+  os << "</PUnstructuredGrid>\n</VTKFile>\n";
+  out.commit();
+}
+
 /// ParaView collection (.pvd): one dataset per time value, file names relative to the index.
 class PvdIndex {
  public:
