@@ -1,5 +1,7 @@
 """Compare two reaction.csv files (DESIGN.md 10.3) row by row: the same steps, displacements and
-node, FE and EFG counts, the reactions within a relative tolerance. Exit status 0 if they agree.
+node, FE and EFG counts, the reactions and the estimated errors within a relative tolerance (an
+error left empty, not estimated, in one file must be empty in the other). Exit status 0 if they
+agree.
 Usage: compare_reactions.py REFERENCE OTHER TOLERANCE"""
 import csv
 import sys
@@ -15,7 +17,7 @@ def main():
     if len(ref) != len(other):
         print(f"{len(other)} rows against {len(ref)}")
         return 1
-    worst = 0.0
+    worst = worst_eta = 0.0
     for a, b in zip(ref, other):
         for key in ("step", "nodes", "fe_elements", "efg_cells"):
             if a[key] != b[key]:
@@ -26,8 +28,15 @@ def main():
             return 1
         ra, rb = float(a["reaction"]), float(b["reaction"])
         worst = max(worst, abs(ra - rb) / max(abs(ra), 1e-300))
-    print(f"{len(ref)} steps, largest relative difference of the reactions {worst:.3g}")
-    return 0 if worst <= tol else 1
+        ea, eb = a["error_percent"], b["error_percent"]
+        if (ea == "") != (eb == ""):
+            print(f"step {a['step']}: error_percent '{eb}' against '{ea}'")
+            return 1
+        if ea != "":
+            worst_eta = max(worst_eta, abs(float(ea) - float(eb)) / max(abs(float(ea)), 1e-300))
+    print(f"{len(ref)} steps, largest relative difference of the reactions {worst:.3g}, "
+          f"of the estimated errors {worst_eta:.3g}")
+    return 0 if worst <= tol and worst_eta <= tol else 1
 
 
 if __name__ == "__main__":

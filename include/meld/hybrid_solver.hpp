@@ -154,10 +154,10 @@ class HybridSolver {
   /// the nodes so that each owns a contiguous block of equations (the mesh and its node sets are
   /// then in that numbering: mesh(), discretisation()), and builds and assembles the points of its
   /// own cells; Newton's forces are summed over the processes, so reactions, reports and errors
-  /// are the same everywhere. Every call from build() on is collective. Adaptivity, the error
-  /// estimate, checkpoints and the point fields (which need the points of every cell) are not
-  /// available on a shared solver yet and raise meld::Error; point_fields() and the like give
-  /// this process's points. Before build().
+  /// are the same everywhere. Every call from build() on is collective. The error estimate is
+  /// every process's (recovery and projection over the points of all: the one-process estimate);
+  /// adaptivity, checkpoints and the step fields are not available on a shared solver yet and raise
+  /// meld::Error; point_fields() and the like give this process's points. Before build().
   void share(Sharing s) {
     unbuilt("share");
     if (!s.solver) raise("HybridSolver::share: no linear solver for the processes' shares");
@@ -197,7 +197,7 @@ class HybridSolver {
           "(params.adapt.enabled = false, --no-adapt) or run on one process");
     AdaptiveStepReport r;
     r.solve = solve_to(lambda, step);
-    if (sharing_ || (!params_.adapt.enabled && !estimate)) return r;
+    if (!params_.adapt.enabled && !estimate) return r;
     for (int round = 0; round < std::max(1, params_.adapt.rounds); ++round) {
       const auto est = estimate_error();
       if (round == 0) {
@@ -228,7 +228,6 @@ class HybridSolver {
   /// per cell, with the marking of DESIGN.md section 7.
   ErrorEstimate estimate_error() const {
     const Stage& s = stage("estimate_error");
-    unshared("estimate_error");
     return detail::timed(timings_.phases.estimation, [&] {
       return s.discretisation().estimate_step_error(material_, s.step_start_displacement(),
                                                     s.engine().displacement(), s.engine().states(),

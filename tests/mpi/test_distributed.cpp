@@ -305,9 +305,10 @@ TEST_CASE("distributed runs: bad input on one rank is an error on every rank, no
 namespace {
 
 struct RunResult {
-  std::vector<double> reaction;  // the load face's y reaction after each step
-  std::vector<int> iterations;   // Newton iterations per step
-  Index plastic = 0;             // plastic points in the last iteration
+  std::vector<double> reaction;                // the load face's y reaction after each step
+  std::vector<int> iterations;                 // Newton iterations per step
+  Index plastic = 0;                           // plastic points in the last iteration
+  std::vector<meld::ErrorEstimate> estimates;  // per step (HybridSolver runs)
 };
 
 // The plate with a hole pulled in y in equal steps (J2, F-bar, the EFG cells' volume stabilisation
@@ -429,6 +430,7 @@ TEST_CASE("distributed HybridSolver: a fixed plate shared among the ranks gives 
       HS::Params params;
       params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
       params.adapt.enabled = false;
+      params.adapt.error.eta_bar = 5.0;  // low enough that cells are marked (nothing adapts)
       HS solver(coupled ? plate_layout() : meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)),
                 params);
       if (shared) solver.share(meld::petsc_sharing<HS>(PETSC_COMM_WORLD));
@@ -436,9 +438,10 @@ TEST_CASE("distributed HybridSolver: a fixed plate shared among the ranks gives 
       RunResult r;
       for (int step = 1; step <= 3; ++step) {
         const auto rep = solver.advance(step / 3.0, step);
-        CHECK(rep.estimated == !shared);  // the estimate needs every cell's points
+        CHECK(rep.estimated);
         r.reaction.push_back(solver.reaction("load")[1]);
         r.iterations.push_back(rep.iterations());
+        r.estimates.push_back(solver.estimate_error());
       }
       if (shared) {
         CHECK(solver.partition().parts == world().size());
@@ -448,24 +451,37 @@ TEST_CASE("distributed HybridSolver: a fixed plate shared among the ranks gives 
         whole.prescribe(conditions);
         whole.build();
         CHECK(sum_over_ranks(solver.points().size()) == whole.points().size());
-        // What needs every cell's points says so.
-        CHECK_THROWS_WITH_AS(solver.estimate_error(), doctest::Contains("shared among processes"),
-                             meld::Error);
+        // What is not shared yet says so.
+        CHECK_THROWS_WITH_AS(solver.step_fields(), doctest::Contains("shared among processes"), meld::Error);
       }
       return r;
     };
     const auto one = run(false);
     const auto many = run(true);
     REQUIRE(many.reaction.size() == one.reaction.size());
-    double worst = 0.0;
+    double worst = 0.0, worst_cell = 0.0;
     for (std::size_t k = 0; k < one.reaction.size(); ++k) {
       worst = std::max(worst, std::abs(many.reaction[k] - one.reaction[k]) / std::abs(one.reaction[k]));
       CHECK(many.iterations[k] == one.iterations[k]);
+      // The error estimate over the ranks (ZZ moments summed, EFG points gathered) is the
+      // one-process estimate: every cell's error, eta, and the marked cells in their order.
+      const auto &a = one.estimates[k], &b = many.estimates[k];
+      REQUIRE(b.error2.size() == a.error2.size());
+      worst_cell =
+          std::max(worst_cell, (b.error2 - a.error2).cwiseAbs().maxCoeff() / a.error2.cwiseAbs().maxCoeff());
+      CHECK(b.eta == doctest::Approx(a.eta).epsilon(1e-8));
+      CHECK(b.marked == a.marked);
+      CHECK(b.projection.points == a.projection.points);
     }
+    CHECK(one.estimates.back().eta > 5.0);
+    CHECK(!one.estimates.back().marked.empty());
+    if (coupled) CHECK(one.estimates.back().projection.points > 0);
     MESSAGE(world().size(), " ranks, HybridSolver ", std::string(coupled ? "coupled" : "all-FE"),
             " plate shared: reactions ", one.reaction.front(), " ... ", one.reaction.back(),
-            "; largest relative difference ", worst);
+            "; largest relative difference ", worst, "; eta ", one.estimates.back().eta,
+            " %, cell errors within ", worst_cell, " of the largest");
     CHECK(worst < 1e-8);
+    CHECK(worst_cell < 1e-8);
   }
 }
 

@@ -11,6 +11,7 @@
 #include <meld/adapt/chung_belytschko.hpp>
 #include <meld/adapt/zz_spr.hpp>
 #include <meld/assemble/point_table.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/concepts.hpp>
 #include <meld/core/error.hpp>
 #include <meld/efg/efg_zone.hpp>
@@ -66,10 +67,14 @@ double double_contraction6(const A& a, const B& b) {
 /// meld::symmetric_components), and mark.
 /// @param is_efg one flag per cell (1: EFG background cell, 0: FE element)
 /// @param zone the EFG zone (its spacing and supports; may be empty)
+/// @param comm a distributed discretisation (`points`, `tau`, `deps`: this process's cells', the
+///        other processes of `comm` calling with theirs): collective; the recovery and the
+///        projection use every process's points, and every process gets the one-process estimate
 template <int Dim, ShapeFunctionFamily Family>
 ErrorEstimate estimate_error(const Mesh<Dim>& mesh, std::span<const char> is_efg, const EfgZone<Dim>& zone,
                              const Family& family, const PointTable<Dim>& points, const Eigen::MatrixXd& tau,
-                             const Eigen::MatrixXd& deps, const ErrorParams& params = {}) {
+                             const Eigen::MatrixXd& deps, const ErrorParams& params = {},
+                             const AnyCollective* comm = nullptr) {
   MELD_ASSERT(
       tau.rows() == points.size() && deps.rows() == points.size() && tau.cols() == 6 && deps.cols() == 6,
       "estimate_error: tau and deps are points x 6");
@@ -86,10 +91,11 @@ ErrorEstimate estimate_error(const Mesh<Dim>& mesh, std::span<const char> is_efg
     any_efg = any_efg || !f;
   }
   Eigen::MatrixXd p = Eigen::MatrixXd::Zero(points.size(), 12);
-  if (any_fe) p += zz_project<Dim>(points, is_fe, zz_recover<Dim>(mesh, is_fe, points, h, params.zz));
+  // (any_fe and any_efg are of the whole layout: the same on every process.)
+  if (any_fe) p += zz_project<Dim>(points, is_fe, zz_recover<Dim>(mesh, is_fe, points, h, params.zz, comm));
   ErrorEstimate est;
   if (any_efg)
-    p += cb_project<Dim>(zone, family, points, is_efg, h, params.dmax_p, &est.projection, params.fit);
+    p += cb_project<Dim>(zone, family, points, is_efg, h, params.dmax_p, &est.projection, params.fit, comm);
   est.error2 = Eigen::VectorXd::Zero(nc);
   est.energy2 = Eigen::VectorXd::Zero(nc);
   for (Index q = 0; q < points.size(); ++q) {
@@ -98,6 +104,10 @@ ErrorEstimate estimate_error(const Mesh<Dim>& mesh, std::span<const char> is_efg
     const Eigen::Matrix<double, 12, 1> d = (p.row(q) - h.row(q)).transpose();
     est.error2[c] += w * double_contraction6(d.head<6>(), d.tail<6>());
     est.energy2[c] += w * double_contraction6(tau.row(q), deps.row(q));
+  }
+  if (comm) {  // each cell's points are one process's: the sums are that process's, exactly
+    comm->sum(std::span<double>(est.error2.data(), static_cast<std::size_t>(nc)));
+    comm->sum(std::span<double>(est.energy2.data(), static_cast<std::size_t>(nc)));
   }
   // Each contribution is a product of two differences, not a square: round-off (or a projection
   // that crosses over) can make it slightly negative, and a negative energy of a step (unloading) has

@@ -5,6 +5,7 @@
 /// interpolation with each element's own shape functions.
 
 #include <meld/assemble/point_table.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/error.hpp>
 #include <meld/core/parallel_errors.hpp>
 #include <meld/core/types.hpp>
@@ -260,6 +261,42 @@ struct ZzCellMoments {
       b.noalias() += p.lazyProduct(values.row(static_cast<Eigen::Index>(q)));
     }
   }
+
+  /// The moments of every process's points (a distributed discretisation, whose processes hold
+  /// the points of their own cells and have accumulated every FE cell, their own or not): each
+  /// cell's points are one process's, so summing the others' zeros gives that process's moments,
+  /// exactly. Collective over `comm`.
+  void sum_over(const AnyCollective& comm, std::span<const char> is_fe) {
+    const auto nc = static_cast<Index>(count.size());
+    const Eigen::Index k = B.cols() / std::max<Index>(nc, 1);
+    const Eigen::Index per = 1 + 2 * Dim + Terms * Terms + Terms * k;
+    Eigen::MatrixXd buf = Eigen::MatrixXd::Zero(per, nc);
+    for (Index c = 0; c < nc; ++c) {
+      const auto i = static_cast<std::size_t>(c);
+      if (!is_fe[i] || count[i] == 0) continue;  // no points here: zeros (no bounding box either)
+      auto col = buf.col(c);
+      col[0] = static_cast<double>(count[i]);
+      col.template segment<Dim>(1) = lo[i];
+      col.template segment<Dim>(1 + Dim) = hi[i];
+      col.segment(1 + 2 * Dim, Terms * Terms) = Eigen::Map<const Eigen::VectorXd>(M[i].data(), Terms * Terms);
+      const Eigen::Matrix<double, Terms, Eigen::Dynamic> b = B.middleCols(c * k, k);
+      col.tail(Terms * k) = Eigen::Map<const Eigen::VectorXd>(b.data(), Terms * k);
+    }
+    comm.sum(std::span<double>(buf.data(), static_cast<std::size_t>(buf.size())));
+    for (Index c = 0; c < nc; ++c) {
+      const auto i = static_cast<std::size_t>(c);
+      if (!is_fe[i]) continue;
+      const auto col = buf.col(c);
+      count[i] = static_cast<Index>(std::llround(col[0]));
+      if (count[i] == 0) continue;  // as accumulated: no points anywhere
+      lo[i] = col.template segment<Dim>(1);
+      hi[i] = col.template segment<Dim>(1 + Dim);
+      M[i] = Eigen::Map<const Eigen::Matrix<double, Terms, Terms>>(
+          col.segment(1 + 2 * Dim, Terms * Terms).data());
+      B.middleCols(c * k, k) = Eigen::Map<const Eigen::Matrix<double, Terms, Eigen::Dynamic>>(
+          col.tail(Terms * k).data(), Terms, k);
+    }
+  }
 };
 
 /// Cholesky factorisation with diagonal pivoting, `P^T M P = L L^T`, of the leading `t x t` block of
@@ -380,7 +417,8 @@ struct ZzPatchFit {
 
 template <int Dim, int Terms, ReferenceCell Cell>
 ZzRecovery zz_recover_with(const Mesh<Dim, Cell>& mesh, std::span<const char> is_fe,
-                           const PointTable<Dim>& points, const Eigen::MatrixXd& values, double tolerance) {
+                           const PointTable<Dim>& points, const Eigen::MatrixXd& values, double tolerance,
+                           const AnyCollective* comm) {
   constexpr int nv = Cell::num_corners;
   const Index nn = mesh.num_nodes(), nc = mesh.num_cells();
   const Eigen::Index k = values.cols();
@@ -409,18 +447,20 @@ ZzRecovery zz_recover_with(const Mesh<Dim, Cell>& mesh, std::span<const char> is
   ParallelErrors errors;
   const std::int64_t interior_at = nc64, boundary_at = nc64 + nn64;
 #if defined(MELD_HAVE_OPENMP)
+#pragma omp parallel for schedule(static)
+#endif
+  for (std::int64_t c = 0; c < nc64; ++c)
+    errors.run(c, [&] {
+      if (is_fe[static_cast<std::size_t>(c)])
+        mom.accumulate(c, mesh.centroid(c), t.points_of(c), points, values);
+    });
+  // Distributed: the patches need the moments of the cells of every process (collective, so every
+  // process takes part, whatever its own loop met).
+  if (comm) mom.sum_over(*comm, is_fe);
+#if defined(MELD_HAVE_OPENMP)
 #pragma omp parallel
 #endif
   {
-#if defined(MELD_HAVE_OPENMP)
-#pragma omp for schedule(static)
-#endif
-    for (std::int64_t c = 0; c < nc64; ++c)
-      errors.run(c, [&] {
-        if (is_fe[static_cast<std::size_t>(c)])
-          mom.accumulate(c, mesh.centroid(c), t.points_of(c), points, values);
-      });
-
     // The thread's workspace (its allocation failing is caught too: the loops then skip).
     std::optional<ZzPatchFit<Dim, Terms>> fit;
     std::vector<Index> near;
@@ -524,11 +564,15 @@ ZzRecovery zz_recover_with(const Mesh<Dim, Cell>& mesh, std::span<const char> is
 /// @param values `points.size() x k`: row q holds the k components sampled at point q (rows of
 ///        non-FE points are ignored and may hold anything)
 /// @param params basis and rank tolerance (ZzParams; linear basis by default)
+/// @param comm a distributed discretisation (`points` holds this process's cells' points, and the
+///        other processes of `comm` call with theirs): collective; the patches are fitted to the
+///        points of every process, so every process recovers what a one-process run recovers
 /// @return `nodal` (`num_nodes x k`, the recovered value at every corner node of an FE element, zero
 ///         elsewhere), `valid` and `source` per node
 template <int Dim, ReferenceCell Cell>
 ZzRecovery zz_recover(const Mesh<Dim, Cell>& mesh, std::span<const char> is_fe, const PointTable<Dim>& points,
-                      const Eigen::MatrixXd& values, ZzParams params = {}) {
+                      const Eigen::MatrixXd& values, ZzParams params = {},
+                      const AnyCollective* comm = nullptr) {
   MELD_ASSERT(static_cast<Index>(is_fe.size()) == mesh.num_cells(),
               "zz_recover: is_fe needs one flag per cell");
   MELD_ASSERT(values.rows() == points.size(), "zz_recover: values needs one row per integration point");
@@ -536,12 +580,12 @@ ZzRecovery zz_recover(const Mesh<Dim, Cell>& mesh, std::span<const char> is_fe, 
     raise("zz_recover: rank_tolerance must lie in (0, 1), got ", params.rank_tolerance);
   if (params.basis == ZzBasis::multilinear) {
     if constexpr (TensorProductCell<Cell>)
-      return detail::zz_recover_with<Dim, 1 << Dim>(mesh, is_fe, points, values, params.rank_tolerance);
+      return detail::zz_recover_with<Dim, 1 << Dim>(mesh, is_fe, points, values, params.rank_tolerance, comm);
     else
       raise("zz_recover: the multilinear basis is the basis of tensor-product cells, not of ", Cell::name,
             " (use ZzBasis::linear)");
   }
-  return detail::zz_recover_with<Dim, Dim + 1>(mesh, is_fe, points, values, params.rank_tolerance);
+  return detail::zz_recover_with<Dim, Dim + 1>(mesh, is_fe, points, values, params.rank_tolerance, comm);
 }
 
 /// The recovered field interpolated with each FE element's own shape functions at its integration

@@ -149,9 +149,9 @@ class HybridDiscretisation {
     for (Index c : fe)
       for (Index I : layout_.mesh.cells[static_cast<std::size_t>(c)]) on_fe_[static_cast<std::size_t>(I)] = 1;
     efg_ = std::make_unique<EfgZone<Dim>>(layout_.mesh, efg, p.dmax);
-    if (mine)
+    if (comm_)
       build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_, mine,
-                              comm ? *comm : AnyCollective());
+                              *comm_);
     else
       build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_);
     check_essential_faces(bcs);
@@ -289,7 +289,8 @@ class HybridDiscretisation {
                                     std::span<const typename Material::State> states,
                                     const ErrorParams& params) const {
     const StepFields<Dim> f = step_fields(material, u_n, u, states);
-    return estimate_error<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, points_, f.tau, f.deps, params);
+    return estimate_error<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, points_, f.tau, f.deps, params,
+                               comm_ ? &*comm_ : nullptr);
   }
 
   /// The fields the error of a step from `u_n` to `u` is measured in (DESIGN 7), at every
