@@ -418,8 +418,6 @@ Options for_processes(Options o) {
 
 }  // namespace
 
-int processes() { return process_count(); }
-
 void share([[maybe_unused]] Solver& solver) {
 #if defined(MELD_HAVE_PETSC)
   if (process_count() > 1) solver.share(PETSC_COMM_WORLD);

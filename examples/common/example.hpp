@@ -85,8 +85,6 @@ class Restart {
   std::optional<meld::io::RestartState<3>> state_;
 };
 
-/// The processes of the run (`mpirun -np P`, in a build with PETSc; 1 otherwise).
-int processes();
 /// With several processes: share the analysis of `solver` among them (RuntimeHybridSolver::share;
 /// main() has checked the options). After the solver is made, before its discretisation is built.
 void share(Solver& solver);
