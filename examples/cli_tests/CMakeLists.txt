@@ -199,8 +199,16 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
     meld_mpi_test("coupled plate on 3 processes: the VTU pieces and their .pvtu hold the one-process solution"
                   plate_with_hole compare 3 "--steps|2|--no-adapt|--efg-region|0,0,-1,0.8,0.8,1")
   endif()
-  meld_mpi_test("plate adaptive on 2 processes: refused with one line" plate_with_hole fail 2 "--steps|2|--no-vtu"
-                STDERR "plate_with_hole: error: --no-adapt is needed \\(a run over 2 processes, mpirun\\)")
+  # The adaptive loop over the processes: conversions, refinement, the history transfer and the
+  # equilibrium after it as on one process (the node, FE and EFG counts of every row too). The
+  # footing, whose load keeps rising: past the plate's peak, where the neck softens it, the
+  # equilibrium after a transfer is too ill-conditioned for a comparison to 1e-8 (docs/design.md).
+  foreach(ranks 2 3)
+    meld_mpi_test("adaptive footing on ${ranks} processes: the one-process adaptation and reactions"
+                  footing_vertical_cut compare ${ranks} "--steps|3|--max-level|1|--no-vtu")
+  endforeach()
+  meld_mpi_test("plate --study on 2 processes: refused with one line" plate_with_hole fail 2 "--study|--no-vtu"
+                STDERR "plate_with_hole: error: --study runs on one process only \\(a run over 2 processes, mpirun\\)")
   meld_mpi_test("plate on 3 processes whose linear solves all fail: one line, no hang" plate_with_hole fail 3
                 "--steps|2|--no-adapt|--no-vtu|-meld_method|gamg|-meld_ksp_max_it|1"
                 STDERR "plate_with_hole: error: step 1 .*no convergence after")

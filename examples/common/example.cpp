@@ -403,8 +403,6 @@ int& process_count() {
 Options for_processes(Options o) {
   if (process_count() == 1) return o;
   const std::string why = " (a run over " + std::to_string(process_count()) + " processes, mpirun)";
-  if (o.adapt)
-    meld::raise("--no-adapt is needed", why, ": the adaptive loop runs on one process only for now");
   if (o.study) meld::raise("--study runs on one process only", why);
   if (!o.restart.empty()) meld::raise("--restart runs on one process only", why);
   if (o.write_fields || !o.reference.empty())

@@ -155,8 +155,10 @@ class HybridSolver {
   /// then in that numbering: mesh(), discretisation()), and builds and assembles the points of its
   /// own cells; Newton's forces are summed over the processes, so reactions, reports and errors
   /// are the same everywhere. Every call from build() on is collective. The error estimate is
-  /// every process's (recovery and projection over the points of all: the one-process estimate);
-  /// adaptivity, checkpoints and the step fields are not available on a shared solver yet and raise
+  /// every process's (recovery and projection over the points of all: the one-process estimate),
+  /// and so is an adaptation: each process plans the same new layout, which is partitioned and
+  /// renumbered again, and takes its new points' history from the old points of all (adapt()).
+  /// Checkpoints and the step fields are not available on a shared solver yet and raise
   /// meld::Error; point_fields() and the like give this process's points. Before build().
   void share(Sharing s) {
     unbuilt("share");
@@ -175,7 +177,9 @@ class HybridSolver {
   /// boundary conditions are fixed from here on; the first step builds it if this was not called.
   void build() {
     unbuilt("build");
-    stage_ = make_stage(std::move(layout_), params_.newton);
+    Partition part = partitioned(layout_);
+    stage_ = make_stage(std::move(layout_), params_.newton, part);
+    partition_ = std::move(part);
   }
   bool built() const { return stage_ != nullptr; }
 
@@ -191,10 +195,6 @@ class HybridSolver {
   /// the marked cells are too few for now (meld::adaptation_deferred, AdaptParams::min_batch). With
   /// adaptivity off the error is still estimated (for the report) when `estimate` is true.
   AdaptiveStepReport advance(double lambda, int step, bool estimate = true) {
-    if (sharing_ && params_.adapt.enabled)
-      raise(
-          "adaptive runs shared among processes are not available yet: switch adaptivity off "
-          "(params.adapt.enabled = false, --no-adapt) or run on one process");
     AdaptiveStepReport r;
     r.solve = solve_to(lambda, step);
     if (!params_.adapt.enabled && !estimate) return r;
@@ -248,8 +248,11 @@ class HybridSolver {
   /// closure), transfer displacements and history, and restore equilibrium at the current load
   /// factor (or re-solve the step, params.adapt.after). `step` names the step in messages. If the
   /// new discretisation cannot be equilibrated, the current one is kept as it was (`rejected`).
+  ///
+  /// Shared among processes (collective; `est` the same on every process, as estimate_error gives
+  /// it): every process plans the same layout, partitions and renumbers it, carries the old points
+  /// of all processes and settles its own share of the new stage, so the run is the one-process run.
   AdaptReport adapt(const ErrorEstimate& est, int step) {
-    unshared("adapt");
     if (!stage_) build();
     AdaptReport rep;
     if (est.marked.empty()) return rep;
@@ -258,20 +261,26 @@ class HybridSolver {
     });
     if (!rep.changed) return rep;
     std::unique_ptr<Stage> next;
+    Partition part;
     try {
       const bool with_end = params_.adapt.after != AfterAdaptation::resolve;
-      const auto carried = detail::timed(timings_.phases.transfer, [&] {
-        return CarriedFields<Dim, Stage>(*stage_, layout.mesh.nodes, with_end);
+      // The new mesh's nodes, old ones first, as the old stage numbers them (field_at_nodes).
+      auto carried = detail::timed(timings_.phases.transfer, [&] {
+        return sharing_ ? CarriedFields<Dim, Stage>(*stage_, layout.mesh.nodes, with_end, sharing_->comm)
+                        : CarriedFields<Dim, Stage>(*stage_, layout.mesh.nodes, with_end);
       });
-      next = make_stage(std::move(layout), stage_->engine().newton_params());
+      part = partitioned(layout);
+      if (sharing_) carried.renumber(part.old_id);
+      next = make_stage(std::move(layout), stage_->engine().newton_params(), part);
       settle(*next, carried, material_, params_.adapt.after, params_.adapt.transfer, step, rep,
-             timings_.phases.transfer);
+             timings_.phases.transfer, sharing_ ? &sharing_->comm : nullptr);
     } catch (const Error& e) {
       if (next) timings_.retire(next->engine());
       return rejected_adaptation(est, e);
     }
     timings_.retire(stage_->engine());
     stage_ = std::move(next);
+    partition_ = std::move(part);
     return rep;
   }
 
@@ -409,7 +418,19 @@ class HybridSolver {
   }
 
  private:
-  std::unique_ptr<Stage> make_stage(Discretisation<Dim> layout, const NewtonParams& newton) {
+  // On a shared solver: the partition of `layout`'s cells among the processes (the same on every
+  // one), with the mesh renumbered so that each owns a contiguous block of equations. Otherwise an
+  // empty partition and `layout` unchanged.
+  Partition partitioned(Discretisation<Dim>& layout) const {
+    if (!sharing_) return {};
+    Partition p = partition_cells(layout.mesh, sharing_->comm.size());
+    layout.mesh = renumbered(layout.mesh, p);
+    return p;
+  }
+
+  // The stage of `layout` (partitioned: `part`, when shared).
+  std::unique_ptr<Stage> make_stage(Discretisation<Dim> layout, const NewtonParams& newton,
+                                    const Partition& part) {
     const auto t0 = std::chrono::steady_clock::now();
     const bool has_efg = count_efg_cells(layout) > 0;
     if (Solver::symmetric_only && (params_.fe.fbar || (has_efg && params_.efg.fbar)))
@@ -436,12 +457,9 @@ class HybridSolver {
                                   .efg_stabilisation = params_.efg.volume_stabilisation};
     std::unique_ptr<Stage> s;
     if (sharing_) {
-      // Every process computes the same partition of the same layout.
-      partition_ = partition_cells(layout.mesh, sharing_->comm.size());
       const StageShare<Dim, Solver> share{
-          sharing_->comm, partition_.cell_mask(sharing_->comm.rank()),
-          [this](const DofMap<Dim>& dofs) { return sharing_->solver(params_.solver, dofs, partition_); }};
-      layout.mesh = renumbered(layout.mesh, partition_);
+          sharing_->comm, part.cell_mask(sharing_->comm.rank()),
+          [this, &part](const DofMap<Dim>& dofs) { return sharing_->solver(params_.solver, dofs, part); }};
       s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton,
                                   &share);
     } else {

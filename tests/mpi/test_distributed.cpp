@@ -485,18 +485,87 @@ TEST_CASE("distributed HybridSolver: a fixed plate shared among the ranks gives 
   }
 }
 
-TEST_CASE("distributed HybridSolver: an adaptive run shared among the ranks is refused on every rank") {
+TEST_CASE(
+    "distributed HybridSolver: an adaptive plate shared among the ranks converts and refines as one process "
+    "does") {
   using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
-  HS::Params params;
-  params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
-  HS solver(meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)), params);
-  solver.share(meld::petsc_sharing<HS>(PETSC_COMM_WORLD));
-  solver.prescribe({.node_set = "load", .component = 1, .amplitude = 0.06});
-  std::string message;
-  try {
-    solver.advance(0.5, 1);
-  } catch (const meld::Error& e) {
-    message = e.what();
+  const std::vector<meld::BoundaryCondition> conditions{
+      {.node_set = "symmetry_x", .component = 0},
+      {.node_set = "symmetry_y", .component = 1},
+      {.node_set = "symmetry_z", .component = 2},
+      {.node_set = "load", .component = 1, .amplitude = 0.015}};  // up to the peak load
+  // (Past the peak, where the neck softens the plate, the equilibrium after a transfer is so
+  // ill-conditioned that runs on 2 and 3 ranks drifted apart by 0.6 % within two steps from a
+  // rounding-level start: the comparison is made where the answer is unique.)
+  struct Step {
+    double reaction, eta;
+    Index nodes, efg_cells, converted, refined, points;
+    int iterations;
+    meld::TransferReport transfer;
+  };
+  auto run = [&](bool shared, meld::AfterAdaptation after) {
+    HS::Params params;
+    params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
+    params.adapt.error.eta_bar = 8.0;  // the plate adapts in its first steps
+    params.adapt.limits.max_level = 1;
+    params.adapt.after = after;
+    HS solver(meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)), params);
+    if (shared) solver.share(meld::petsc_sharing<HS>(PETSC_COMM_WORLD));
+    solver.prescribe(conditions);
+    std::vector<Step> steps;
+    for (int step = 1; step <= 3; ++step) {
+      const auto rep = solver.advance(step / 3.0, step);
+      INFO("step ", step, ": ", rep.adapt.failure);
+      CHECK(!rep.adapt.rejected);
+      const Index points = shared ? sum_over_ranks(solver.points().size()) : solver.points().size();
+      steps.push_back({solver.reaction("load")[1], rep.eta, solver.num_nodes(), solver.num_efg_cells(),
+                       rep.adapt.converted + rep.adapt.closure_converted, rep.adapt.refined, points,
+                       rep.iterations(), rep.adapt.transfer});
+    }
+    if (shared) {
+      // The partition is the new stage's, and each rank holds the points of its own cells.
+      CHECK(solver.partition().parts == world().size());
+      CHECK(solver.partition().num_cells() == solver.mesh().num_cells());
+    }
+    return steps;
+  };
+  for (const auto after : {meld::AfterAdaptation::equilibrate, meld::AfterAdaptation::resolve}) {
+    CAPTURE(static_cast<int>(after));
+    const auto one = run(false, after);
+    const auto many = run(true, after);
+    REQUIRE(many.size() == one.size());
+    double worst = 0.0;
+    for (std::size_t k = 0; k < one.size(); ++k) {
+      CAPTURE(k);
+      CHECK(many[k].nodes == one[k].nodes);
+      CHECK(many[k].efg_cells == one[k].efg_cells);
+      CHECK(many[k].converted == one[k].converted);
+      CHECK(many[k].refined == one[k].refined);
+      CHECK(many[k].points == one[k].points);
+      CHECK(many[k].iterations == one[k].iterations);
+      // The history of every new point comes from the old points of all ranks, as on one process.
+      CHECK(many[k].transfer.copied == one[k].transfer.copied);
+      CHECK(many[k].transfer.fitted == one[k].transfer.fitted);
+      CHECK(many[k].transfer.spatial == one[k].transfer.spatial);
+      CHECK(many[k].eta == doctest::Approx(one[k].eta).epsilon(1e-8));
+      worst = std::max(worst, std::abs(many[k].reaction - one[k].reaction) / std::abs(one[k].reaction));
+    }
+    // The run did convert and refine, and the fitted history mattered (points in plastic flow).
+    CHECK(one.back().efg_cells > 0);
+    Index refined = 0, converted = 0, fitted = 0;
+    for (const auto& s : one) {
+      refined += s.refined;
+      converted += s.converted;
+      fitted += s.transfer.fitted;
+    }
+    CHECK(converted > 0);
+    CHECK(refined > 0);
+    CHECK(fitted > 0);
+    MESSAGE(world().size(), " ranks, adaptive plate (",
+            std::string(after == meld::AfterAdaptation::resolve ? "resolve" : "equilibrate"),
+            "): ", one.front().nodes, " -> ", one.back().nodes, " nodes, ", one.back().efg_cells,
+            " EFG cells, ", converted, " converted, ", refined, " refined; reactions ", one.front().reaction,
+            " ... ", one.back().reaction, "; largest relative difference ", worst);
+    CHECK(worst < 1e-8);
   }
-  CHECK(sum_over_ranks(message.find("--no-adapt") != std::string::npos ? 1 : 0) == world().size());
 }

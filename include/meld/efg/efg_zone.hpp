@@ -449,13 +449,14 @@ FaceQuadrature<Face> face_quadrature(const Eigen::Matrix<double, Face::dim + 1, 
 /// false without touching `table`, and the caller rebuilds the EFG points with the new supports.
 ///
 /// Several processes (`comm`, collective): each one holds the points of the cells `mine` selects
-/// (one flag per mesh cell; nullptr: all) and integrates the boundary faces of those cells; the
-/// per-node sums `b_a`, `sum_q w_q grad N_a` and `sum_q w_q N_a` are summed over the processes, so
-/// every process corrects its points with the same `xi_a`. Widened supports are exchanged (every
-/// process applies all of them), and an evaluation that fails raises on every process. One
-/// process widens a support as soon as a point asks for it, so later points of the loop see the
-/// wider support; several processes see each other's only after the loop, so where VCI widens
-/// supports the radii may differ from a one-process build (still the same on every process).
+/// (one flag per mesh cell; nullptr: all). Every process integrates every boundary face of the
+/// zone, as one process does and in the same order (the zone is whole on each, and the faces are
+/// few next to the cells), so it widens the same supports at the same points of the loop and gets
+/// the one-process `b_a` bit for bit, and an evaluation that fails raises on every process alike;
+/// the domain sums `sum_q w_q grad N_a` and `sum_q w_q N_a` are summed over the processes, so every
+/// process corrects its points with the same `xi_a`. (Faces of its own cells only, with the
+/// widenings exchanged after the loop, gave other radii than one process where VCI widens: one
+/// process widens as soon as a point asks, and the later points of its loop see the wider support.)
 template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell, Collective Comm = SingleProcess>
 bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
                const Family& family, int order, PointTable<Dim>& table, bool may_widen = true,
@@ -465,7 +466,7 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
                 "quadrilateral faces of tensor-product cells (quad4, hex8)");
   if (mine && static_cast<Index>(mine->size()) != mesh.num_cells())
     raise("apply_vci: ", mine->size(), " cell flags for ", mesh.num_cells(), " cells");
-  std::vector<detail::EfgPointFailure<Dim>> widen;
+  bool widened = false;
   detail::EfgPointFailure<Dim> fatal;
   const Index nn = mesh.num_nodes();
   PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
@@ -524,8 +525,7 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     const bool unmatched = j - i == 1;
     i = j;
     if (n_efg != 1) continue;  // interior of the EFG zone, or no EFG cell at all
-    if (mine && !(*mine)[static_cast<std::size_t>(own.cell)]) continue;  // another process's face
-    if (unmatched && against_a_cell(own)) continue;                      // a non-conforming interior face
+    if (unmatched && against_a_cell(own)) continue;  // a non-conforming interior face
     const auto ids = mesh.face_nodes(own);
     Eigen::Matrix<double, Dim, Cell::Face::num_corners> Xf;
     for (int a = 0; a < Cell::Face::num_corners; ++a)
@@ -548,7 +548,7 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
       }
       if (st != ShapeStatus::converged && may_widen && detail::widening_may_help(st)) {
         zone.widen_to_reach(mesh, own.cell, fq.x[q]);
-        widen.push_back(detail::EfgPointFailure<Dim>::of(own.cell, -1, fq.x[q], st, s.n));
+        widened = true;
         continue;
       }
       if (st != ShapeStatus::converged) {
@@ -559,17 +559,11 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     }
     if (fatal.cell >= 0) break;
   }
-  if (const auto all = detail::gathered_failures(std::vector<detail::EfgPointFailure<Dim>>{fatal}, comm);
-      !all.empty()) {
-    const auto& f = all.front();
-    raise("EFG cell ", mesh.cell_id(f.cell), ": boundary integration point at (", f.position().transpose(),
-          ") has shape-function status ", to_string(f.status), " with ", f.n, " support nodes");
-  }
-  // Every process widens the supports any process asked for (widen_to_reach is idempotent).
-  const auto asked = detail::gathered_failures(widen, comm);
-  if constexpr (Comm::distributed)
-    for (const auto& f : asked) zone.widen_to_reach(mesh, f.cell, f.position());
-  if (!asked.empty()) return false;
+  // The same on every process (each ran the whole loop).
+  if (fatal.cell >= 0)
+    raise("EFG cell ", mesh.cell_id(fatal.cell), ": boundary integration point at (", fatal.position().transpose(),
+          ") has shape-function status ", to_string(fatal.status), " with ", fatal.n, " support nodes");
+  if (widened) return false;
   // Domain sums over the EFG points.
   std::vector<char> efg_point(static_cast<std::size_t>(table.size()), 0);
   for (Index q = 0; q < table.size(); ++q) {
@@ -585,7 +579,6 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     }
   }
   if constexpr (Comm::distributed) {
-    comm.sum(std::span<double>(b.data(), static_cast<std::size_t>(b.size())));
     comm.sum(std::span<double>(S.data(), static_cast<std::size_t>(S.size())));
     comm.sum(std::span<double>(m.data(), static_cast<std::size_t>(m.size())));
   }

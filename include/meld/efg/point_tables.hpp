@@ -44,7 +44,7 @@ struct DiscretisationParams {
 /// Several processes (`comm`): collective; each process builds the cells of its own `mine` over
 /// the same mesh and zone, and they agree on widened supports, VCI sums and errors (an error
 /// raises on every process), so each holds exactly the points a one-process build gives its cells
-/// (up to the summation order of the VCI sums, and the radii of the case apply_vci describes).
+/// (up to the summation order of the VCI domain sums).
 template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell, Collective Comm = SingleProcess>
 void build_point_tables(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
                         const Family& family, const DiscretisationParams& p, PointTable<Dim>& points,

@@ -15,12 +15,15 @@
 #include <meld/adapt/error_estimate.hpp>
 #include <meld/adapt/refinement.hpp>
 #include <meld/adapt/transfer.hpp>
+#include <meld/core/collective.hpp>
 #include <meld/core/error.hpp>
 #include <meld/hybrid/stage.hpp>
 #include <meld/solve/linear_solvers.hpp>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
+#include <span>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -291,6 +294,79 @@ struct CarriedFields {
     lambda = e.load_factor();
     lambda_begin = old.step_start_load_factor();
   }
+
+  /// The same for a stage shared among the processes of `comm` (each holds the points of its own
+  /// cells, HybridSolver::share): the old points of every process, gathered in the order of a
+  /// one-process table (FE cells, then EFG cells, each by index, a cell's points in their order),
+  /// so that the transfer is the one-process run's. Collective; a failure on one process raises on
+  /// all. The nodal fields need no exchange: the mesh, the EFG zone and the displacements are whole
+  /// on every process.
+  CarriedFields(const Stage& old, const PointMatrix<Dim>& new_nodes, bool with_end, const AnyCollective& comm) {
+    collectively(comm, [&] { *this = CarriedFields(old, new_nodes, with_end); });
+    gather(old.discretisation(), comm, with_end);
+  }
+
+  /// Put the nodal fields in a new numbering of the new mesh's nodes: `old_id[id]` is the node
+  /// that becomes node `id` (meld::Partition::old_id, the mesh renumbered by meld::renumbered).
+  void renumber(std::span<const Index> old_id) {
+    for (PointMatrix<Dim>* v : {&v_end, &v_start}) {
+      if (v->cols() == 0) continue;
+      if (v->cols() != static_cast<Index>(old_id.size()))
+        raise("CarriedFields::renumber: ", v->cols(), " nodal values for a numbering of ", old_id.size(),
+              " nodes");
+      PointMatrix<Dim> w(Dim, v->cols());
+      for (Index id = 0; id < w.cols(); ++id) w.col(id) = v->col(old_id[static_cast<std::size_t>(id)]);
+      *v = std::move(w);
+    }
+  }
+
+ private:
+  void gather(const auto& d, const AnyCollective& comm, bool with_end) {
+    using Model = typename Stage::MaterialModel;
+    constexpr std::size_t h = Model::history_size;
+    const std::size_t per = 1 + Dim + (9 + h) * (with_end ? 2 : 1);
+    const auto n = static_cast<std::size_t>(X.cols());
+    const Index cells = d.mesh().num_cells();
+    std::vector<double> mine(n * per);
+    for (std::size_t q = 0; q < n; ++q) {
+      double* r = mine.data() + q * per;
+      const Index c = d.points().cell[q];
+      *r++ = static_cast<double>(d.is_efg(c) ? cells + c : c);
+      for (int k = 0; k < Dim; ++k) *r++ = X(k, static_cast<Index>(q));
+      auto put = [&r](const Mat<3>& F, const State& s) {
+        r = std::copy_n(F.data(), 9, r);
+        const auto v = Model::pack(s);
+        r = std::copy(v.begin(), v.end(), r);
+      };
+      put(F_start[q], start[q]);
+      if (with_end) put(F_end[q], end[q]);
+    }
+    const std::vector<double> all = comm.all_gather(std::move(mine));
+    const std::size_t m = all.size() / per;
+    std::vector<std::size_t> order(m);
+    for (std::size_t i = 0; i < m; ++i) order[i] = i;
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::size_t a, std::size_t b) { return all[a * per] < all[b * per]; });
+    X.resize(Dim, static_cast<Index>(m));
+    start.clear();
+    end.clear();
+    F_start.clear();
+    F_end.clear();
+    for (std::size_t i = 0; i < m; ++i) {
+      const double* r = all.data() + order[i] * per + 1;
+      for (int k = 0; k < Dim; ++k) X(k, static_cast<Index>(i)) = *r++;
+      auto take = [&r](std::vector<Mat<3>>& F, std::vector<State>& s) {
+        F.emplace_back(Eigen::Map<const Mat<3>>(r));
+        r += 9;
+        std::array<double, h> v;
+        std::copy_n(r, h, v.begin());
+        r += h;
+        s.push_back(Model::unpack(v));
+      };
+      take(F_start, start);
+      if (with_end) take(F_end, end);
+    }
+  }
 };
 
 /// Settle the new stage `s` on the carried fields (DESIGN 8): nodal parameters from the carried
@@ -302,7 +378,8 @@ struct CarriedFields {
 /// too. `transfer_seconds` accumulates the time of the transfers.
 template <int Dim, class Stage, class Material>
 void settle(Stage& s, const CarriedFields<Dim, Stage>& c, const Material& material, AfterAdaptation after,
-            HistoryTransfer how, int step, AdaptReport& rep, double& transfer_seconds) {
+            HistoryTransfer how, int step, AdaptReport& rep, double& transfer_seconds,
+            const AnyCollective* comm = nullptr) {
   // The collocation system is small and unsymmetric; Eigen's SparseLU solves it for every bundle,
   // so the transferred state does not depend on the analysis' linear solver.
   using Collocation = SparseLU;
@@ -327,11 +404,24 @@ void settle(Stage& s, const CarriedFields<Dim, Stage>& c, const Material& materi
     lap();
     const std::vector<Mat<3>> F = d.deformation_gradients(u_new);
     const auto old = std::span<const typename Stage::State>(old_states);
-    auto states = how == HistoryTransfer::spatial
-                      ? transfer_history<Dim>(material, c.X, old, std::span<const Mat<3>>(F_old), new_X,
-                                              std::span<const Mat<3>>(F), 1e-10 * size, &rep.transfer)
-                      : transfer_history<Dim>(material, c.X, old, new_X, std::span<const Mat<3>>(F),
-                                              1e-10 * size, &rep.transfer);
+    std::vector<typename Stage::State> states;
+    auto run = [&] {
+      states = how == HistoryTransfer::spatial
+                   ? transfer_history<Dim>(material, c.X, old, std::span<const Mat<3>>(F_old), new_X,
+                                           std::span<const Mat<3>>(F), 1e-10 * size, &rep.transfer)
+                   : transfer_history<Dim>(material, c.X, old, new_X, std::span<const Mat<3>>(F), 1e-10 * size,
+                                           &rep.transfer);
+    };
+    if (comm) {  // each process its own new points, from the old points of all
+      collectively(*comm, run);
+      auto& t = rep.transfer;
+      std::array<double, 5> counts{double(t.copied), double(t.fitted), double(t.nearest), double(t.projected),
+                                   double(t.spatial)};
+      comm->sum(counts);
+      t = {Index(counts[0]), Index(counts[1]), Index(counts[2]), Index(counts[3]), Index(counts[4])};
+    } else {
+      run();
+    }
     transfer_seconds += lap();
     return states;
   };

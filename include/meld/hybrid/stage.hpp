@@ -107,6 +107,7 @@ template <int Dim, ShapeFunctionFamily Family, ConstitutiveModel Material, Linea
 class HybridStage {
  public:
   using State = typename Material::State;
+  using MaterialModel = Material;
   using Engine = StaticSolver<Dim, Material, Solver>;
 
   /// Build the discretisation of `layout` and an engine on it with the conditions `conditions`
