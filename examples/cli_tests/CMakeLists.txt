@@ -175,13 +175,13 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
     endif()
   endforeach()
   function(meld_mpi_test name program mode ranks args)
-    cmake_parse_arguments(T "" "STDERR" "" ${ARGN})
+    cmake_parse_arguments(T "" "STDERR;KILL;RESTART_RANKS" "" ${ARGN})
     string(MAKE_C_IDENTIFIER "${name}" dir)
     add_test(NAME "cli mpi: ${name}"
              COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:${program}> "-DARGS=${args}" -DMODE=${mode}
                      -DRANKS=${ranks} -DMPIEXEC=${MPIEXEC_EXECUTABLE} "-DMPIFLAGS=${mpi_flags}"
                      -DPYTHON=${Python3_EXECUTABLE} -DVTK_PYTHON=${vtk_python} -DDIR=${cli_work}/mpi_${dir}
-                     "-DSTDERR=${T_STDERR}"
+                     "-DSTDERR=${T_STDERR}" -DKILL=${T_KILL} -DRESTART_RANKS=${T_RESTART_RANKS}
                      -P ${CMAKE_CURRENT_SOURCE_DIR}/run_mpi.cmake)
     set_tests_properties("cli mpi: ${name}" PROPERTIES LABELS "cli;mpi" PROCESSORS ${ranks} TIMEOUT 600
                          FIXTURES_REQUIRED meld_mpiexec
@@ -207,6 +207,11 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
     meld_mpi_test("adaptive footing on ${ranks} processes: the one-process adaptation and reactions"
                   footing_vertical_cut compare ${ranks} "--steps|3|--max-level|1|--no-vtu")
   endforeach()
+  # A shared run's restart state is whole (gathered in one-process order), so it continues on any
+  # number of processes: an adaptive footing killed after its second step (an adapted stage) on 2
+  # processes, continued on 3.
+  meld_mpi_test("adaptive footing killed after step 2 on 2 processes, restarted on 3: the same reactions"
+                footing_vertical_cut restart 2 "--steps|4|--max-level|1|--no-vtu" KILL 2 RESTART_RANKS 3)
   meld_mpi_test("plate --study on 2 processes: refused with one line" plate_with_hole fail 2 "--study|--no-vtu"
                 STDERR "plate_with_hole: error: --study runs on one process only \\(a run over 2 processes, mpirun\\)")
   meld_mpi_test("plate on 3 processes whose linear solves all fail: one line, no hang" plate_with_hole fail 3

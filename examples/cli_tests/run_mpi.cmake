@@ -7,6 +7,11 @@
 #     one's rows: the same steps, displacements and node, FE and EFG counts, the reactions within
 #     1e-8 relative (compare_reactions.py); with VTU output, the last step's .pvtu (a piece per
 #     process) holds the one-process VTU's cells and fields to 1e-8 (compare_vtu.py, VTK's readers).
+#   MODE restart: PROGRAM ARGS under MPIEXEC with RANKS processes into DIR/whole; again into DIR/ranks,
+#     killed right after step KILL (MELD_EXAMPLE_KILL_AFTER_STEP: rank 0 after writing restart.bin,
+#     mpiexec then ends the others); continued with --restart DIR/ranks on RESTART_RANKS processes.
+#     The continued run says so, and its reaction.csv has the uninterrupted run's rows to 1e-8
+#     (compare_reactions.py: MUMPS over several processes is not bitwise repeatable).
 #   MODE fail: PROGRAM ARGS under MPIEXEC must end with a non-zero exit status (no hang: the test's
 #     TIMEOUT), the example's error line, matching STDERR, printed exactly once, and no reaction.csv
 #     row beyond the steps that converged.
@@ -32,6 +37,37 @@ if(MODE STREQUAL "fail")
   if(NOT line MATCHES "${STDERR}")
     message(FATAL_ERROR "the error line does not match '${STDERR}':\n${line}")
   endif()
+  return()
+endif()
+if(MODE STREQUAL "restart")
+  execute_process(COMMAND "${MPIEXEC}" ${flags} -np ${RANKS} "${PROGRAM}" ${args} --output "${DIR}/whole"
+                  RESULT_VARIABLE status ERROR_VARIABLE err OUTPUT_QUIET)
+  if(NOT status EQUAL 0)
+    message(FATAL_ERROR "the uninterrupted run over ${RANKS} processes failed (${status}): ${err}")
+  endif()
+  execute_process(COMMAND ${CMAKE_COMMAND} -E env MELD_EXAMPLE_KILL_AFTER_STEP=${KILL} "${MPIEXEC}" ${flags}
+                          -np ${RANKS} "${PROGRAM}" ${args} --output "${DIR}/ranks"
+                  RESULT_VARIABLE status OUTPUT_QUIET ERROR_QUIET)
+  if(status EQUAL 0 OR NOT EXISTS "${DIR}/ranks/restart.bin")
+    message(FATAL_ERROR "the run over ${RANKS} processes to be killed after step ${KILL} was not (${status})")
+  endif()
+  execute_process(COMMAND "${MPIEXEC}" ${flags} -np ${RESTART_RANKS} "${PROGRAM}" ${args} --restart "${DIR}/ranks"
+                  RESULT_VARIABLE status OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT status EQUAL 0)
+    message(FATAL_ERROR "the restart over ${RESTART_RANKS} processes failed (${status}): ${err}")
+  endif()
+  string(REGEX MATCHALL "(^|\n)continuing after step ${KILL} " said "${out}")
+  list(LENGTH said n)
+  if(NOT n EQUAL 1)
+    message(FATAL_ERROR "the restart said ${n} times that it continues after step ${KILL}, expected once:\n${out}")
+  endif()
+  execute_process(COMMAND "${PYTHON}" "${CMAKE_CURRENT_LIST_DIR}/compare_reactions.py" "${DIR}/whole/reaction.csv"
+                          "${DIR}/ranks/reaction.csv" 1e-8
+                  RESULT_VARIABLE status OUTPUT_VARIABLE cmp ERROR_VARIABLE cmp_err)
+  if(NOT status EQUAL 0)
+    message(FATAL_ERROR "reaction.csv of the restarted run differs from the uninterrupted one:\n${cmp}${cmp_err}")
+  endif()
+  message(STATUS "${cmp}")
   return()
 endif()
 execute_process(COMMAND "${PROGRAM}" ${args} --output "${DIR}/serial" RESULT_VARIABLE status ERROR_VARIABLE err

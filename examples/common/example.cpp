@@ -218,16 +218,18 @@ meld::io::StepRecorder Restart::recorder(meld::io::RecorderOptions out) const {
 }
 
 void Restart::save(const Solver& solver, const meld::io::StepRecorder& recorder, int step) const {
-  if (solver.shared()) return;  // no checkpoints of a run over several processes yet (main() says so)
   doing("writing the restart state of step " + std::to_string(step));
   meld::io::RestartState<3> s;
   s.problem = problem_;
   s.step = step;
-  s.checkpoint = solver.checkpoint();
+  s.checkpoint = solver.checkpoint();  // over several processes: collective, whole on each
   s.rows = recorder.rows();
   for (const auto& stage : recorder.stages()) s.stages.push_back(stage.first);
-  meld::io::write_restart(file_, s);
-  if (const char* kill = std::getenv("MELD_EXAMPLE_KILL_AFTER_STEP"); kill && std::atoi(kill) == step) {
+  // Under mpirun the first process writes it (the others wait for it in their next collective
+  // call); a write that fails there ends that process with its error line, and the others with it.
+  if (process_rank() == 0) meld::io::write_restart(file_, s);
+  if (const char* kill = std::getenv("MELD_EXAMPLE_KILL_AFTER_STEP");
+      kill && std::atoi(kill) == step && process_rank() == 0) {  // mpirun then ends the others
     std::fflush(stdout);
     std::raise(SIGKILL);
   }
@@ -404,7 +406,6 @@ Options for_processes(Options o) {
   if (process_count() == 1) return o;
   const std::string why = " (a run over " + std::to_string(process_count()) + " processes, mpirun)";
   if (o.study) meld::raise("--study runs on one process only", why);
-  if (!o.restart.empty()) meld::raise("--restart runs on one process only", why);
   if (o.write_fields || !o.reference.empty())
     meld::raise("--write-fields and --reference run on one process only", why);
   if (o.solver == "auto") o.solver = "petsc";

@@ -158,8 +158,9 @@ class HybridSolver {
   /// every process's (recovery and projection over the points of all: the one-process estimate),
   /// and so is an adaptation: each process plans the same new layout, which is partitioned and
   /// renumbered again, and takes its new points' history from the old points of all (adapt()).
-  /// Checkpoints and the step fields are not available on a shared solver yet and raise
-  /// meld::Error; point_fields() and the like give this process's points. Before build().
+  /// Checkpoints are whole on every process (checkpoint(), restore()); the step fields are not
+  /// available on a shared solver yet and raise meld::Error; point_fields() and the like give this
+  /// process's points. Before build().
   void share(Sharing s) {
     unbuilt("share");
     if (!s.solver) raise("HybridSolver::share: no linear solver for the processes' shares");
@@ -287,9 +288,12 @@ class HybridSolver {
   /// The state after the last converged step, from which restore() continues the analysis exactly
   /// (bit for bit) as this solver would: the layout, displacements, history, load factor, the
   /// increment the next predictor extrapolates and the cells whose adaptation was rejected.
+  ///
+  /// Shared among processes: collective, and every process gets the whole checkpoint (the layout
+  /// in the current numbering, the history of every point in the order of a one-process table), so
+  /// any one of them can write it; it restores on any number of processes.
   Checkpoint<Dim> checkpoint() const {
     const Stage& s = stage("checkpoint");
-    unshared("checkpoint");
     const Engine& e = s.engine();
     Checkpoint<Dim> c;
     c.layout = discretisation();
@@ -304,6 +308,7 @@ class HybridSolver {
       const auto v = Material::pack(st);
       c.history.insert(c.history.end(), v.begin(), v.end());
     }
+    if (sharing_) c.history = gathered_history(std::move(c.history));
     c.refused = refused_;
     return c;
   }
@@ -313,9 +318,12 @@ class HybridSolver {
   /// state. Before build(), after the boundary conditions. Raises meld::Error when the checkpoint
   /// does not fit: another material, a history or displacement of another size than its layout's
   /// (the solver is then built on the checkpoint's layout, at its initial state).
+  ///
+  /// Shared among processes: collective, every process with the same checkpoint; the layout is
+  /// partitioned and renumbered as build() does, and each process takes the displacements in the
+  /// new numbering and the history of its own points.
   void restore(Checkpoint<Dim> c) {
     unbuilt("restore");
-    unshared("restore");
     if (c.material != Material::name || c.history_size != Material::history_size)
       raise("restore: the checkpoint holds the history of the material '", c.material, "' (", c.history_size,
             " values per point), this solver's is '", Material::name, "' (", Material::history_size, ")");
@@ -326,14 +334,36 @@ class HybridSolver {
     build();
     const auto n = static_cast<std::size_t>(stage_->discretisation().points().size());
     const auto h = static_cast<std::size_t>(Material::history_size);
-    if (c.history.size() != n * h)
+    // Where this process's points are in the checkpoint's one-process order (shared), and how
+    // many points there are in all.
+    const std::vector<std::size_t> at = sharing_ ? serial_point_index() : std::vector<std::size_t>();
+    const std::size_t total =
+        sharing_ ? static_cast<std::size_t>(sum_over_processes(static_cast<double>(n))) : n;
+    if (c.history.size() != total * h)
       raise("restore: the checkpoint holds ", h ? c.history.size() / h : 0,
-            " material states, its layout has ", n, " integration points");
+            " material states, its layout has ", total, " integration points");
     std::vector<State> states(n, material_.initial_state());
     for (std::size_t q = 0; q < n && h > 0; ++q) {
       std::array<double, Material::history_size> v;
-      std::copy_n(c.history.begin() + static_cast<std::ptrdiff_t>(q * h), h, v.begin());
+      const std::size_t from = sharing_ ? at[q] : q;
+      std::copy_n(c.history.begin() + static_cast<std::ptrdiff_t>(from * h), h, v.begin());
       states[q] = Material::unpack(v);
+    }
+    if (sharing_) {  // the checkpoint's vectors are in the numbering of its layout
+      const auto dofs = c.displacement.size();
+      if (dofs != num_nodes() * Dim)
+        raise("restore: the checkpoint holds ", dofs, " displacements, its layout has ", num_nodes() * Dim,
+              " DOFs");
+      auto renumber = [&](Eigen::VectorXd& u) {
+        if (u.size() != dofs) return;
+        Eigen::VectorXd w(u.size());
+        for (Index id = 0; id < num_nodes(); ++id)
+          w.template segment<Dim>(id * Dim) =
+              u.template segment<Dim>(partition_.old_id[static_cast<std::size_t>(id)] * Dim);
+        u = std::move(w);
+      };
+      renumber(c.displacement);
+      renumber(c.last_increment);
     }
     stage_->engine().restore(std::move(c.displacement), std::move(states), c.load_factor,
                              std::move(c.last_increment), c.last_load_increment);
@@ -474,6 +504,55 @@ class HybridSolver {
       raise("HybridSolver::", what, ": the discretisation is not built yet (call build() or solve a step)");
     return *stage_;
   }
+  double sum_over_processes(double x) const {
+    sharing_->comm.sum(std::span<double>(&x, 1));
+    return x;
+  }
+
+  // For each point of this process's share, its index in the one-process table of the same layout
+  // (FE cells, then EFG cells, each by index; a cell's points in their order). Collective.
+  std::vector<std::size_t> serial_point_index() const {
+    const auto& d = stage_->discretisation();
+    const auto& cell = d.points().cell;
+    const Index nc = d.mesh().num_cells();
+    std::vector<double> count(static_cast<std::size_t>(nc), 0.0);
+    for (const Index c : cell) count[static_cast<std::size_t>(c)] += 1.0;
+    sharing_->comm.sum(count);
+    std::vector<std::size_t> first(static_cast<std::size_t>(nc));
+    std::size_t next = 0;
+    for (const bool efg : {false, true})
+      for (Index c = 0; c < nc; ++c)
+        if (d.is_efg(c) == efg) {
+          first[static_cast<std::size_t>(c)] = next;
+          next += static_cast<std::size_t>(count[static_cast<std::size_t>(c)]);
+        }
+    std::vector<std::size_t> at(cell.size());
+    for (std::size_t q = 0; q < cell.size(); ++q) at[q] = first[static_cast<std::size_t>(cell[q])]++;
+    return at;
+  }
+
+  // The packed history of this process's points, `h` doubles each, as the whole history of every
+  // process's points in one-process order. Collective.
+  std::vector<double> gathered_history(std::vector<double> mine) const {
+    constexpr std::size_t h = Material::history_size;
+    const auto at = serial_point_index();
+    std::vector<double> tagged;
+    tagged.reserve(at.size() * (h + 1));
+    for (std::size_t q = 0; q < at.size(); ++q) {
+      tagged.push_back(static_cast<double>(at[q]));
+      tagged.insert(tagged.end(), mine.begin() + static_cast<std::ptrdiff_t>(q * h),
+                    mine.begin() + static_cast<std::ptrdiff_t>((q + 1) * h));
+    }
+    const std::vector<double> all = sharing_->comm.all_gather(std::move(tagged));
+    const std::size_t n = all.size() / (h + 1);
+    std::vector<double> out(n * h);
+    for (std::size_t i = 0; i < n; ++i) {
+      const double* r = all.data() + i * (h + 1);
+      std::copy_n(r + 1, h, out.begin() + static_cast<std::ptrdiff_t>(static_cast<std::size_t>(r[0]) * h));
+    }
+    return out;
+  }
+
   void unshared(const char* what) const {
     if (sharing_)
       raise("HybridSolver::", what, " is not available yet when the analysis is shared among processes");

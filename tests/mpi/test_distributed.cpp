@@ -24,6 +24,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -567,5 +568,65 @@ TEST_CASE(
             " EFG cells, ", converted, " converted, ", refined, " refined; reactions ", one.front().reaction,
             " ... ", one.back().reaction, "; largest relative difference ", worst);
     CHECK(worst < 1e-8);
+  }
+}
+
+TEST_CASE(
+    "distributed HybridSolver: the checkpoint of a shared adaptive run is whole, and continues on the ranks or "
+    "on one process") {
+  using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
+  const std::vector<meld::BoundaryCondition> conditions{
+      {.node_set = "symmetry_x", .component = 0},
+      {.node_set = "symmetry_y", .component = 1},
+      {.node_set = "symmetry_z", .component = 2},
+      {.node_set = "load", .component = 1, .amplitude = 0.015}};
+  HS::Params params;
+  params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
+  params.adapt.error.eta_bar = 8.0;
+  params.adapt.limits.max_level = 1;
+  auto solver = [&](bool shared) {
+    auto s = std::make_unique<HS>(meld::all_fe_discretisation(meld::plate_with_hole_mesh(0)), params);
+    if (shared) s->share(meld::petsc_sharing<HS>(PETSC_COMM_WORLD));
+    s->prescribe(conditions);
+    return s;
+  };
+  // Uninterrupted, on one process and shared; the checkpoints after step 2 (an adapted stage).
+  auto one = solver(false), many = solver(true);
+  meld::Checkpoint<3> c_one, c_many;
+  for (int step = 1; step <= 3; ++step) {
+    one->advance(step / 3.0, step);
+    many->advance(step / 3.0, step);
+    if (step == 2) {
+      c_one = one->checkpoint();
+      c_many = many->checkpoint();
+    }
+  }
+  REQUIRE(c_many.layout.is_efg.size() == c_one.layout.is_efg.size());
+  CHECK(c_many.layout.is_efg == c_one.layout.is_efg);  // cells keep their indices
+  CHECK(count_efg_cells(c_many.layout) > 0);
+  // The history of every point, in one-process order, whatever the ranks.
+  REQUIRE(c_many.history.size() == c_one.history.size());
+  double worst = 0.0, size = 0.0;
+  for (std::size_t i = 0; i < c_one.history.size(); ++i) {
+    worst = std::max(worst, std::abs(c_many.history[i] - c_one.history[i]));
+    size = std::max(size, std::abs(c_one.history[i]));
+  }
+  CHECK(worst <= 1e-10 * size);
+  CHECK(c_many.load_factor == doctest::Approx(2.0 / 3.0));
+  // Continued from the shared checkpoint on the ranks, and on one process.
+  for (const bool shared : {true, false}) {
+    CAPTURE(shared);
+    auto again = solver(shared);
+    again->restore(c_many);
+    const auto rep = again->advance(1.0, 3);
+    CHECK(!rep.adapt.rejected);
+    CHECK(again->num_nodes() == one->num_nodes());
+    CHECK(again->num_efg_cells() == one->num_efg_cells());
+    const double r = again->reaction("load")[1], r_one = one->reaction("load")[1],
+                 r_many = many->reaction("load")[1];
+    MESSAGE(world().size(), " ranks, restored ", std::string(shared ? "shared" : "on one process"),
+            ": step 3 reaction ", r, " against ", r_one, " (one process) and ", r_many, " (shared)");
+    CHECK(std::abs(r - r_one) <= 1e-8 * std::abs(r_one));
+    CHECK(std::abs(r - r_many) <= 1e-8 * std::abs(r_one));
   }
 }
