@@ -201,8 +201,8 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
   endif()
   # The adaptive loop over the processes: conversions, refinement, the history transfer and the
   # equilibrium after it as on one process (the node, FE and EFG counts of every row too). The
-  # footing, whose load keeps rising: past the plate's peak, where the neck softens it, the
-  # equilibrium after a transfer is too ill-conditioned for a comparison to 1e-8 (docs/design.md).
+  # footing: past the plate's peak the shared adaptation does not yet give the one-process state
+  # (docs/design.md#distributed-runs).
   foreach(ranks 2 3)
     meld_mpi_test("adaptive footing on ${ranks} processes: the one-process adaptation and reactions"
                   footing_vertical_cut compare ${ranks} "--steps|3|--max-level|1|--no-vtu")

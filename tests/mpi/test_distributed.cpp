@@ -495,9 +495,9 @@ TEST_CASE(
       {.node_set = "symmetry_y", .component = 1},
       {.node_set = "symmetry_z", .component = 2},
       {.node_set = "load", .component = 1, .amplitude = 0.015}};  // up to the peak load
-  // (Past the peak, where the neck softens the plate, the equilibrium after a transfer is so
-  // ill-conditioned that runs on 2 and 3 ranks drifted apart by 0.6 % within two steps from a
-  // rounding-level start: the comparison is made where the answer is unique.)
+  // (Past the peak the shared adaptation does not yet give the one-process state: pulled to 0.06,
+  // 3 ranks differed by 0.6 %, and 2 ranks with AfterAdaptation::resolve by 5e-4, while one process
+  // gives the same answer with other solvers and numberings; docs/design.md#distributed-runs.)
   struct Step {
     double reaction, eta;
     Index nodes, efg_cells, converted, refined, points;
