@@ -252,7 +252,9 @@ class HybridSolver {
   ///
   /// Shared among processes (collective; `est` the same on every process, as estimate_error gives
   /// it): every process plans the same layout, partitions and renumbers it, carries the old points
-  /// of all processes and settles its own share of the new stage, so the run is the one-process run.
+  /// of all processes and settles its own share of the new stage. The run is meant to be the
+  /// one-process run; measured so for the footing and the plate up to its peak load, not past it
+  /// (an open fault, docs/design.md#distributed-runs).
   AdaptReport adapt(const ErrorEstimate& est, int step) {
     if (!stage_) build();
     AdaptReport rep;

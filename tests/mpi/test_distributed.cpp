@@ -572,7 +572,8 @@ TEST_CASE(
 }
 
 TEST_CASE(
-    "distributed HybridSolver: the checkpoint of a shared adaptive run is whole, and continues on the ranks or "
+    "distributed HybridSolver: the checkpoint of a shared adaptive run is whole, and continues on the ranks "
+    "or "
     "on one process") {
   using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
   const std::vector<meld::BoundaryCondition> conditions{

@@ -524,7 +524,7 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
     }
     const bool unmatched = j - i == 1;
     i = j;
-    if (n_efg != 1) continue;  // interior of the EFG zone, or no EFG cell at all
+    if (n_efg != 1) continue;                        // interior of the EFG zone, or no EFG cell at all
     if (unmatched && against_a_cell(own)) continue;  // a non-conforming interior face
     const auto ids = mesh.face_nodes(own);
     Eigen::Matrix<double, Dim, Cell::Face::num_corners> Xf;
@@ -561,8 +561,9 @@ bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, Efg
   }
   // The same on every process (each ran the whole loop).
   if (fatal.cell >= 0)
-    raise("EFG cell ", mesh.cell_id(fatal.cell), ": boundary integration point at (", fatal.position().transpose(),
-          ") has shape-function status ", to_string(fatal.status), " with ", fatal.n, " support nodes");
+    raise("EFG cell ", mesh.cell_id(fatal.cell), ": boundary integration point at (",
+          fatal.position().transpose(), ") has shape-function status ", to_string(fatal.status), " with ",
+          fatal.n, " support nodes");
   if (widened) return false;
   // Domain sums over the EFG points.
   std::vector<char> efg_point(static_cast<std::size_t>(table.size()), 0);

@@ -301,7 +301,8 @@ struct CarriedFields {
   /// so that the transfer is the one-process run's. Collective; a failure on one process raises on
   /// all. The nodal fields need no exchange: the mesh, the EFG zone and the displacements are whole
   /// on every process.
-  CarriedFields(const Stage& old, const PointMatrix<Dim>& new_nodes, bool with_end, const AnyCollective& comm) {
+  CarriedFields(const Stage& old, const PointMatrix<Dim>& new_nodes, bool with_end,
+                const AnyCollective& comm) {
     collectively(comm, [&] { *this = CarriedFields(old, new_nodes, with_end); });
     gather(old.discretisation(), comm, with_end);
   }
@@ -409,8 +410,8 @@ void settle(Stage& s, const CarriedFields<Dim, Stage>& c, const Material& materi
       states = how == HistoryTransfer::spatial
                    ? transfer_history<Dim>(material, c.X, old, std::span<const Mat<3>>(F_old), new_X,
                                            std::span<const Mat<3>>(F), 1e-10 * size, &rep.transfer)
-                   : transfer_history<Dim>(material, c.X, old, new_X, std::span<const Mat<3>>(F), 1e-10 * size,
-                                           &rep.transfer);
+                   : transfer_history<Dim>(material, c.X, old, new_X, std::span<const Mat<3>>(F),
+                                           1e-10 * size, &rep.transfer);
     };
     if (comm) {  // each process its own new points, from the old points of all
       collectively(*comm, run);
