@@ -18,6 +18,17 @@
 cmake_minimum_required(VERSION 3.23)
 string(REPLACE "|" ";" args "${ARGS}")
 string(REPLACE "|" ";" flags "${MPIFLAGS}")
+# DIR/ranks/reaction.csv against REFERENCE/reaction.csv to 1e-8 (compare_reactions.py); `what` ends the
+# message if they differ.
+function(compare_reactions reference what)
+  execute_process(COMMAND "${PYTHON}" "${CMAKE_CURRENT_FUNCTION_LIST_DIR}/compare_reactions.py"
+                          "${reference}/reaction.csv" "${DIR}/ranks/reaction.csv" 1e-8
+                  RESULT_VARIABLE status OUTPUT_VARIABLE cmp ERROR_VARIABLE cmp_err)
+  if(NOT status EQUAL 0)
+    message(FATAL_ERROR "reaction.csv ${what}:\n${cmp}${cmp_err}")
+  endif()
+  message(STATUS "${cmp}")
+endfunction()
 file(REMOVE_RECURSE "${DIR}")
 file(MAKE_DIRECTORY "${DIR}")
 if(MODE STREQUAL "fail")
@@ -61,13 +72,7 @@ if(MODE STREQUAL "restart")
   if(NOT n EQUAL 1)
     message(FATAL_ERROR "the restart said ${n} times that it continues after step ${KILL}, expected once:\n${out}")
   endif()
-  execute_process(COMMAND "${PYTHON}" "${CMAKE_CURRENT_LIST_DIR}/compare_reactions.py" "${DIR}/whole/reaction.csv"
-                          "${DIR}/ranks/reaction.csv" 1e-8
-                  RESULT_VARIABLE status OUTPUT_VARIABLE cmp ERROR_VARIABLE cmp_err)
-  if(NOT status EQUAL 0)
-    message(FATAL_ERROR "reaction.csv of the restarted run differs from the uninterrupted one:\n${cmp}${cmp_err}")
-  endif()
-  message(STATUS "${cmp}")
+  compare_reactions("${DIR}/whole" "of the restarted run differs from the uninterrupted one")
   return()
 endif()
 execute_process(COMMAND "${PROGRAM}" ${args} --output "${DIR}/serial" RESULT_VARIABLE status ERROR_VARIABLE err
@@ -96,13 +101,7 @@ if(NOT printed EQUAL steps OR NOT headers EQUAL 1)
   message(FATAL_ERROR "${printed} progress lines and ${headers} headers (solver ${solver}) from ${RANKS} "
                       "processes, expected ${steps} and 1:\n${out}")
 endif()
-execute_process(COMMAND "${PYTHON}" "${CMAKE_CURRENT_LIST_DIR}/compare_reactions.py" "${DIR}/serial/reaction.csv"
-                        "${DIR}/ranks/reaction.csv" 1e-8
-                RESULT_VARIABLE status OUTPUT_VARIABLE cmp ERROR_VARIABLE cmp_err)
-if(NOT status EQUAL 0)
-  message(FATAL_ERROR "reaction.csv over ${RANKS} processes differs from the one-process run:\n${cmp}${cmp_err}")
-endif()
-message(STATUS "${cmp}")
+compare_reactions("${DIR}/serial" "over ${RANKS} processes differs from the one-process run")
 # With VTU output (and VTK_PYTHON, a Python with VTK): the last step's file of the one-process run
 # against the last index over the processes (a .pvtu over one piece per process), read by VTK.
 if(DEFINED VTK_PYTHON AND NOT VTK_PYTHON STREQUAL "" AND NOT ARGS MATCHES "--no-vtu")

@@ -322,6 +322,14 @@ std::vector<meld::Dirichlet<3>> plate_bcs(const meld::Mesh<3>& mesh) {
           Bc::linear("load", mesh.node_set("load"), 1, 0.06)};
 }
 
+// The same conditions as plain data, for HybridSolver::prescribe: u_y = amplitude * lambda on the load face.
+std::vector<meld::BoundaryCondition> plate_conditions(double amplitude) {
+  return {{.node_set = "symmetry_x", .component = 0},
+          {.node_set = "symmetry_y", .component = 1},
+          {.node_set = "symmetry_z", .component = 2},
+          {.node_set = "load", .component = 1, .amplitude = amplitude}};
+}
+
 RunResult pull_plate(const meld::PointTable<3>& tables, const meld::PointTable<3>* centres,
                      const meld::Mesh<3>& mesh, meld::Petsc solver, bool distributed, int steps,
                      meld::NewtonParams newton = {}) {
@@ -420,11 +428,7 @@ TEST_CASE("distributed Newton: a step that fails ends with the same error on eve
 
 TEST_CASE("distributed HybridSolver: a fixed plate shared among the ranks gives the one-process reactions") {
   using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
-  const std::vector<meld::BoundaryCondition> conditions{
-      {.node_set = "symmetry_x", .component = 0},
-      {.node_set = "symmetry_y", .component = 1},
-      {.node_set = "symmetry_z", .component = 2},
-      {.node_set = "load", .component = 1, .amplitude = 0.06}};
+  const auto conditions = plate_conditions(0.06);
   for (const bool coupled : {false, true}) {
     CAPTURE(coupled);
     auto run = [&](bool shared) {
@@ -490,11 +494,7 @@ TEST_CASE(
     "distributed HybridSolver: an adaptive plate shared among the ranks converts and refines as one process "
     "does") {
   using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
-  const std::vector<meld::BoundaryCondition> conditions{
-      {.node_set = "symmetry_x", .component = 0},
-      {.node_set = "symmetry_y", .component = 1},
-      {.node_set = "symmetry_z", .component = 2},
-      {.node_set = "load", .component = 1, .amplitude = 0.015}};  // up to the peak load
+  const auto conditions = plate_conditions(0.015);  // up to the peak load
   // (Past the peak the shared adaptation does not yet give the one-process state: pulled to 0.06,
   // 3 ranks differed by 0.6 %, and 2 ranks with AfterAdaptation::resolve by 5e-4, while one process
   // gives the same answer with other solvers and numberings; docs/design.md#distributed-runs.)
@@ -576,11 +576,7 @@ TEST_CASE(
     "or "
     "on one process") {
   using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
-  const std::vector<meld::BoundaryCondition> conditions{
-      {.node_set = "symmetry_x", .component = 0},
-      {.node_set = "symmetry_y", .component = 1},
-      {.node_set = "symmetry_z", .component = 2},
-      {.node_set = "load", .component = 1, .amplitude = 0.015}};
+  const auto conditions = plate_conditions(0.015);
   HS::Params params;
   params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
   params.adapt.error.eta_bar = 8.0;
