@@ -450,9 +450,10 @@ FaceQuadrature<Face> face_quadrature(const Eigen::Matrix<double, Face::dim + 1, 
 ///
 /// Several processes (`comm`, collective): each one holds the points of the cells `mine` selects
 /// (one flag per mesh cell; nullptr: all). Every process integrates every boundary face of the
-/// zone, as one process does and in the same order (the zone is whole on each, and the faces are
-/// few next to the cells), so it widens the same supports at the same points of the loop and gets
-/// the one-process `b_a` bit for bit, and an evaluation that fails raises on every process alike;
+/// zone, as one process does on the same mesh and in the same order (the zone is whole on each, and
+/// the faces are few next to the cells), so it widens the same supports at the same points of the
+/// loop and gets that process's `b_a` bit for bit, and an evaluation that fails raises on every
+/// process alike (the order follows the node ids, so a renumbered mesh may widen other supports);
 /// the domain sums `sum_q w_q grad N_a` and `sum_q w_q N_a` are summed over the processes, so every
 /// process corrects its points with the same `xi_a`. (Faces of its own cells only, with the
 /// widenings exchanged after the loop, gave other radii than one process where VCI widens: one
