@@ -179,7 +179,9 @@ class HybridSolver {
   void build() {
     unbuilt("build");
     Partition part = partitioned(layout_);
-    stage_ = make_stage(std::move(layout_), params_.newton, part);
+    // The layout given is in the one-process numbering: each node's id there is its old id.
+    stage_ = make_stage(std::move(layout_), params_.newton, part, part.old_id);
+    serial_id_ = part.old_id;
     partition_ = std::move(part);
   }
   bool built() const { return stage_ != nullptr; }
@@ -253,8 +255,9 @@ class HybridSolver {
   /// Shared among processes (collective; `est` the same on every process, as estimate_error gives
   /// it): every process plans the same layout, partitions and renumbers it, carries the old points
   /// of all processes and settles its own share of the new stage. The run is meant to be the
-  /// one-process run; measured so for the footing and the plate up to its peak load, not past it
-  /// (an open fault, docs/design.md#distributed-runs).
+  /// one-process run (measured for both reference problems' default adaptive runs,
+  /// docs/design.md#distributed-runs): the new stage's VCI visits its faces in the one-process
+  /// order (serial ids), so it widens the supports one process widens.
   AdaptReport adapt(const ErrorEstimate& est, int step) {
     if (!stage_) build();
     AdaptReport rep;
@@ -265,6 +268,7 @@ class HybridSolver {
     if (!rep.changed) return rep;
     std::unique_ptr<Stage> next;
     Partition part;
+    std::vector<Index> serial;
     try {
       const bool with_end = params_.adapt.after != AfterAdaptation::resolve;
       // The new mesh's nodes, old ones first, as the old stage numbers them (field_at_nodes).
@@ -273,8 +277,11 @@ class HybridSolver {
                         : CarriedFields<Dim, Stage>(*stage_, layout.mesh.nodes, with_end);
       });
       part = partitioned(layout);
-      if (sharing_) carried.renumber(part.old_id);
-      next = make_stage(std::move(layout), stage_->engine().newton_params(), part);
+      if (sharing_) {
+        carried.renumber(part.old_id);
+        serial = serial_ids_after_adaptation(part);
+      }
+      next = make_stage(std::move(layout), stage_->engine().newton_params(), part, serial);
       settle(*next, carried, material_, params_.adapt.after, params_.adapt.transfer, step, rep,
              timings_.phases.transfer, sharing_ ? &sharing_->comm : nullptr);
     } catch (const Error& e) {
@@ -284,6 +291,7 @@ class HybridSolver {
     timings_.retire(stage_->engine());
     stage_ = std::move(next);
     partition_ = std::move(part);
+    serial_id_ = std::move(serial);
     return rep;
   }
 
@@ -291,9 +299,10 @@ class HybridSolver {
   /// (bit for bit) as this solver would: the layout, displacements, history, load factor, the
   /// increment the next predictor extrapolates and the cells whose adaptation was rejected.
   ///
-  /// Shared among processes: collective, and every process gets the whole checkpoint (the layout
-  /// in the current numbering, the history of every point in the order of a one-process table), so
-  /// any one of them can write it; it restores on any number of processes.
+  /// Shared among processes: collective, and every process gets the whole checkpoint, the one a
+  /// one-process run writes: the layout and the displacements in the one-process numbering, the
+  /// history of every point in the order of a one-process table. Any process can write it; it
+  /// restores on any number of processes.
   Checkpoint<Dim> checkpoint() const {
     const Stage& s = stage("checkpoint");
     const Engine& e = s.engine();
@@ -310,7 +319,10 @@ class HybridSolver {
       const auto v = Material::pack(st);
       c.history.insert(c.history.end(), v.begin(), v.end());
     }
-    if (sharing_) c.history = gathered_history(std::move(c.history));
+    if (sharing_) {
+      c.history = gathered_history(std::move(c.history));
+      in_serial_numbering(c);
+    }
     c.refused = refused_;
     return c;
   }
@@ -321,9 +333,10 @@ class HybridSolver {
   /// does not fit: another material, a history or displacement of another size than its layout's
   /// (the solver is then built on the checkpoint's layout, at its initial state).
   ///
-  /// Shared among processes: collective, every process with the same checkpoint; the layout is
-  /// partitioned and renumbered as build() does, and each process takes the displacements in the
-  /// new numbering and the history of its own points.
+  /// Shared among processes: collective, every process with the same checkpoint (in the numbering
+  /// of a one-process run, as checkpoint() writes it); the layout is partitioned and renumbered as
+  /// build() does, and each process takes the displacements in the new numbering and the history of
+  /// its own points.
   void restore(Checkpoint<Dim> c) {
     unbuilt("restore");
     if (c.material != Material::name || c.history_size != Material::history_size)
@@ -460,9 +473,10 @@ class HybridSolver {
     return p;
   }
 
-  // The stage of `layout` (partitioned: `part`, when shared).
+  // The stage of `layout` (partitioned: `part`, when shared, with `serial` the one-process id of
+  // each of its nodes).
   std::unique_ptr<Stage> make_stage(Discretisation<Dim> layout, const NewtonParams& newton,
-                                    const Partition& part) {
+                                    const Partition& part, const std::vector<Index>& serial) {
     const auto t0 = std::chrono::steady_clock::now();
     const bool has_efg = count_efg_cells(layout) > 0;
     if (Solver::symmetric_only && (params_.fe.fbar || (has_efg && params_.efg.fbar)))
@@ -491,7 +505,8 @@ class HybridSolver {
     if (sharing_) {
       const StageShare<Dim, Solver> share{
           sharing_->comm, part.cell_mask(sharing_->comm.rank()),
-          [this, &part](const DofMap<Dim>& dofs) { return sharing_->solver(params_.solver, dofs, part); }};
+          [this, &part](const DofMap<Dim>& dofs) { return sharing_->solver(params_.solver, dofs, part); },
+          serial};
       s = std::make_unique<Stage>(std::move(layout), family_, dp, bcs_, material_, params_.solver, newton,
                                   &share);
     } else {
@@ -499,6 +514,38 @@ class HybridSolver {
     }
     timings_.phases.tables += detail::seconds_since(t0);
     return s;
+  }
+
+  // The layout and nodal vectors of `c` (in the current numbering of a shared stage) in the
+  // one-process numbering.
+  void in_serial_numbering(Checkpoint<Dim>& c) const {
+    const std::size_t n = serial_id_.size();
+    std::vector<Index> current(n);  // per one-process id, the current id
+    for (std::size_t id = 0; id < n; ++id)
+      current[static_cast<std::size_t>(serial_id_[id])] = static_cast<Index>(id);
+    c.layout.mesh =
+        renumbered(c.layout.mesh, std::span<const Index>(current), std::span<const Index>(serial_id_));
+    for (Eigen::VectorXd* u : {&c.displacement, &c.last_increment}) {
+      if (u->size() != static_cast<Index>(n) * Dim) continue;
+      Eigen::VectorXd w(u->size());
+      for (std::size_t I = 0; I < n; ++I)
+        w.template segment<Dim>(static_cast<Index>(I) * Dim) = u->template segment<Dim>(current[I] * Dim);
+      *u = std::move(w);
+    }
+  }
+
+  // Per node of the adapted layout partitioned by `part`, its one-process id. plan_adaptation keeps
+  // the nodes of the current stage and appends the new ones in an order that does not depend on
+  // the node numbering (marked cells in priority order, grid points in the cell's corner order), so
+  // a one-process run appends them in the same order: a new node's id is the same in both.
+  std::vector<Index> serial_ids_after_adaptation(const Partition& part) const {
+    const auto n_old = static_cast<Index>(serial_id_.size());
+    std::vector<Index> serial(part.old_id.size());
+    for (std::size_t id = 0; id < serial.size(); ++id) {
+      const Index I = part.old_id[id];
+      serial[id] = I < n_old ? serial_id_[static_cast<std::size_t>(I)] : I;
+    }
+    return serial;
   }
 
   const Stage& stage(const char* what) const {
@@ -572,6 +619,9 @@ class HybridSolver {
   std::unique_ptr<Stage> stage_;
   std::unique_ptr<Sharing> sharing_;  // share(): the processes and their solvers
   Partition partition_;               // of the current stage's cells, when shared
+  // When shared, per node of the current stage, its id in the one-process run: the stages are
+  // renumbered for the processes, but the VCI face order and the checkpoints follow these ids.
+  std::vector<Index> serial_id_;
   /// Cells (of the current layout) whose adaptation was rejected; advance() leaves them alone.
   /// Indices stay valid: an adaptation keeps the index of every cell and appends new ones.
   std::vector<char> refused_;

@@ -494,10 +494,10 @@ TEST_CASE(
     "distributed HybridSolver: an adaptive plate shared among the ranks converts and refines as one process "
     "does") {
   using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
-  const auto conditions = plate_conditions(0.015);  // up to the peak load
-  // (Past the peak the shared adaptation does not yet give the one-process state: pulled to 0.06,
-  // 3 ranks differed by 0.6 %, and 2 ranks with AfterAdaptation::resolve by 5e-4, while one process
-  // gives the same answer with other solvers and numberings; docs/design.md#distributed-runs.)
+  // Past the peak load, where the refined zone's VCI widens supports: the shared stages are
+  // renumbered for the ranks, and the supports must widen as on one process all the same (before
+  // the VCI face order followed the one-process ids, 3 ranks differed by 0.6 % here).
+  const auto conditions = plate_conditions(0.06);
   struct Step {
     double reaction, eta;
     Index nodes, efg_cells, converted, refined, points;
@@ -600,6 +600,13 @@ TEST_CASE(
   }
   REQUIRE(c_many.layout.is_efg.size() == c_one.layout.is_efg.size());
   CHECK(c_many.layout.is_efg == c_one.layout.is_efg);  // cells keep their indices
+  // The layout and the displacements in the one-process numbering: the one-process checkpoint.
+  CHECK(c_many.layout.mesh.cells == c_one.layout.mesh.cells);
+  CHECK(c_many.layout.mesh.nodes == c_one.layout.mesh.nodes);
+  CHECK(c_many.layout.mesh.node_sets == c_one.layout.mesh.node_sets);
+  REQUIRE(c_many.displacement.size() == c_one.displacement.size());
+  CHECK((c_many.displacement - c_one.displacement).cwiseAbs().maxCoeff() <=
+        1e-10 * c_one.displacement.cwiseAbs().maxCoeff());
   CHECK(count_efg_cells(c_many.layout) > 0);
   // The history of every point, in one-process order, whatever the ranks.
   REQUIRE(c_many.history.size() == c_one.history.size());

@@ -448,32 +448,40 @@ FaceQuadrature<Face> face_quadrature(const Eigen::Matrix<double, Face::dim + 1, 
 /// not reach across it) widens those supports (EfgZone::widen_to_reach); apply_vci then returns
 /// false without touching `table`, and the caller rebuilds the EFG points with the new supports.
 ///
+/// The boundary faces are visited in the order of their sorted corner ids, and a widening changes
+/// the supports the later faces see: which supports widen depends on that order. `serial_id` (one
+/// per node; empty: the mesh's ids) gives the ids the order is taken from, so that a mesh whose
+/// nodes were renumbered (meld::renumbered) widens the supports of the mesh it came from.
+///
 /// Several processes (`comm`, collective): each one holds the points of the cells `mine` selects
 /// (one flag per mesh cell; nullptr: all). Every process integrates every boundary face of the
 /// zone, as one process does on the same mesh and in the same order (the zone is whole on each, and
 /// the faces are few next to the cells), so it widens the same supports at the same points of the
 /// loop and gets that process's `b_a` bit for bit, and an evaluation that fails raises on every
-/// process alike (the order follows the node ids, so a renumbered mesh may widen other supports);
-/// the domain sums `sum_q w_q grad N_a` and `sum_q w_q N_a` are summed over the processes, so every
-/// process corrects its points with the same `xi_a`. (Faces of its own cells only, with the
-/// widenings exchanged after the loop, gave other radii than one process where VCI widens: one
-/// process widens as soon as a point asks, and the later points of its loop see the wider support.)
+/// process alike; the domain sums `sum_q w_q grad N_a` and `sum_q w_q N_a` are summed over the
+/// processes, so every process corrects its points with the same `xi_a`. (Faces of its own cells
+/// only, with the widenings exchanged after the loop, gave other radii than one process where VCI
+/// widens: one process widens as soon as a point asks, and the later points of its loop see the
+/// wider support.) A distributed run passes each node's one-process id as `serial_id`.
 template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell, Collective Comm = SingleProcess>
 bool apply_vci(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
                const Family& family, int order, PointTable<Dim>& table, bool may_widen = true,
-               const std::vector<char>* mine = nullptr, const Comm& comm = {}) {
+               const std::vector<char>* mine = nullptr, const Comm& comm = {},
+               std::span<const Index> serial_id = {}) {
   static_assert(TensorProductCell<Cell>,
                 "apply_vci: the boundary quadrature of the VCI correction is written for the line / "
                 "quadrilateral faces of tensor-product cells (quad4, hex8)");
   if (mine && static_cast<Index>(mine->size()) != mesh.num_cells())
     raise("apply_vci: ", mine->size(), " cell flags for ", mesh.num_cells(), " cells");
+  if (!serial_id.empty() && static_cast<Index>(serial_id.size()) != mesh.num_nodes())
+    raise("apply_vci: ", serial_id.size(), " serial node ids for ", mesh.num_nodes(), " nodes");
   bool widened = false;
   detail::EfgPointFailure<Dim> fatal;
   const Index nn = mesh.num_nodes();
   PointMatrix<Dim> b = PointMatrix<Dim>::Zero(Dim, nn), S = PointMatrix<Dim>::Zero(Dim, nn);
   Eigen::VectorXd m = Eigen::VectorXd::Zero(nn);
   // Faces of EFG cells that are not shared with another EFG cell.
-  const auto faces = sorted_cell_faces(mesh);
+  const auto faces = sorted_cell_faces(mesh, serial_id);
   Support<Dim> s;
   ShapeValues<Dim> v;
   // After refinement, a face of an EFG cell may lie against the finer (or coarser) faces of its

@@ -13,6 +13,7 @@
 #include <meld/fe/reference_cell.hpp>
 #include <meld/mesh/mesh.hpp>
 
+#include <span>
 #include <vector>
 
 namespace meld {
@@ -44,12 +45,15 @@ struct DiscretisationParams {
 /// Several processes (`comm`): collective; each process builds the cells of its own `mine` over
 /// the same mesh and zone, and they agree on widened supports, VCI sums and errors (an error
 /// raises on every process), so each holds exactly the points a one-process build gives its cells
-/// (up to the summation order of the VCI domain sums).
+/// (up to the summation order of the VCI domain sums). `serial_id` (one per node; empty: the
+/// mesh's ids): the node ids the VCI correction takes its face order from (meld::apply_vci), so
+/// that a mesh renumbered for the processes widens the supports one process widens on the mesh it
+/// came from.
 template <int Dim, ShapeFunctionFamily Family, ReferenceCell Cell, Collective Comm = SingleProcess>
 void build_point_tables(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is_efg, EfgZone<Dim>& zone,
                         const Family& family, const DiscretisationParams& p, PointTable<Dim>& points,
                         PointTable<Dim>& centres, const std::vector<char>* mine = nullptr,
-                        const Comm& comm = {}) {
+                        const Comm& comm = {}, std::span<const Index> serial_id = {}) {
   const Index nc = mesh.num_cells();
   if (static_cast<Index>(is_efg.size()) != nc || (mine && static_cast<Index>(mine->size()) != nc))
     raise("build_point_tables: one zone flag and one selection flag per cell needed, got ", is_efg.size(),
@@ -68,7 +72,8 @@ void build_point_tables(const Mesh<Dim, Cell>& mesh, const std::vector<char>& is
       add_efg_points<Dim>(mesh, zone, family, p.efg_order, points, 8, mine, comm);
       if (!p.vci) break;
       // Boundary points of thin cells may widen supports; then the EFG points are rebuilt.
-      if (apply_vci<Dim>(mesh, is_efg, zone, family, p.efg_order, points, round < 4, mine, comm)) break;
+      if (apply_vci<Dim>(mesh, is_efg, zone, family, p.efg_order, points, round < 4, mine, comm, serial_id))
+        break;
     }
     if (p.efg_fbar) use_cell_mean_fbar(points, fe_only.size());
   }

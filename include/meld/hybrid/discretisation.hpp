@@ -133,10 +133,12 @@ class HybridDiscretisation {
   /// With `mine` (one flag per cell) only the points of those cells are built: one process's share
   /// of a distributed discretisation, built collectively over `comm` (build_point_tables), whose
   /// other processes pass the same layout with their own cells; the mesh and the EFG zone are
-  /// whole on every process.
+  /// whole on every process. `serial_id` (one per node; empty: the mesh's ids): each node's id in
+  /// the layout the processes' numbering was made from (meld::Partition::old_id), so that the
+  /// tables are those of a one-process build of that layout (build_point_tables).
   HybridDiscretisation(Discretisation<Dim> layout, const Family& family, const DiscretisationParams& p,
                        std::span<const Dirichlet<Dim>> bcs, const std::vector<char>* mine = nullptr,
-                       const AnyCollective* comm = nullptr)
+                       const AnyCollective* comm = nullptr, std::span<const Index> serial_id = {})
       : layout_(std::move(layout)), family_(family), params_(p) {
     if (mine) comm_ = comm ? *comm : AnyCollective();
     const Index nc = layout_.mesh.num_cells();
@@ -151,9 +153,10 @@ class HybridDiscretisation {
     efg_ = std::make_unique<EfgZone<Dim>>(layout_.mesh, efg, p.dmax);
     if (comm_)
       build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_, mine,
-                              *comm_);
+                              *comm_, serial_id);
     else
-      build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_);
+      build_point_tables<Dim>(layout_.mesh, layout_.is_efg, *efg_, family_, p, points_, centres_, mine,
+                              SingleProcess{}, serial_id);
     check_essential_faces(bcs);
   }
 

@@ -92,13 +92,15 @@ double volume_stabilisation_scale(const Material& m) {
 }
 
 /// One process's share of a stage of a distributed run (HybridSolver::share): the processes it
-/// shares the stage with, the cells whose points it builds and assembles (one flag per cell), and
-/// its part of the distributed linear solver for the stage's DOF map.
+/// shares the stage with, the cells whose points it builds and assembles (one flag per cell), its
+/// part of the distributed linear solver for the stage's DOF map, and per node of the stage's
+/// (renumbered) mesh its id in the one-process numbering of the same layout.
 template <int Dim, class Solver>
 struct StageShare {
   AnyCollective comm;
   std::vector<char> mine;
   std::function<Solver(const DofMap<Dim>&)> solver;
+  std::vector<Index> serial_id;
 };
 
 /// A stage: discretisation + engine + start of the current step. Not copyable or movable (the
@@ -121,7 +123,8 @@ class HybridStage {
               const StageShare<Dim, Solver>* share = nullptr)
       : bcs_(on_mesh(conditions, layout.mesh)),
         disc_(std::move(layout), family, dp, bcs_, share ? &share->mine : nullptr,
-              share ? &share->comm : nullptr),
+              share ? &share->comm : nullptr,
+              share ? std::span<const Index>(share->serial_id) : std::span<const Index>()),
         engine_(disc_.points(), disc_.fbar_centres(), make_dof_map<Dim>(disc_.num_nodes(), bcs_), bcs_,
                 disc_.mesh().nodes, material,
                 share ? share->solver(make_dof_map<Dim>(disc_.num_nodes(), bcs_)) : Solver(solver), newton) {

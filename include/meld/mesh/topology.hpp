@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <array>
 #include <functional>
+#include <span>
 #include <string>
 #include <type_traits>
 #include <utility>
@@ -20,14 +21,19 @@ template <ReferenceCell Cell>
 using FaceKey = std::array<Index, Cell::Face::num_corners>;
 
 /// Every face of every cell with its key, sorted by (key, cell, face): the faces shared by several
-/// cells are neighbours, the one of the lowest cell first.
+/// cells are neighbours, the one of the lowest cell first. With `ids` (one per node) the keys are
+/// made of `ids[I]` instead of the node ids `I`: the order of the faces of the mesh the nodes were
+/// renumbered from, when `ids` are their ids there (meld::Partition::old_id).
 template <int Dim, ReferenceCell Cell>
-std::vector<std::pair<FaceKey<Cell>, CellFace>> sorted_cell_faces(const Mesh<Dim, Cell>& mesh) {
+std::vector<std::pair<FaceKey<Cell>, CellFace>> sorted_cell_faces(const Mesh<Dim, Cell>& mesh,
+                                                                  std::span<const Index> ids = {}) {
   std::vector<std::pair<FaceKey<Cell>, CellFace>> faces;
   faces.reserve(mesh.cells.size() * Cell::num_faces);
   for (Index e = 0; e < mesh.num_cells(); ++e)
     for (int f = 0; f < Cell::num_faces; ++f) {
       auto k = mesh.face_nodes({e, f});
+      if (!ids.empty())
+        for (auto& I : k) I = ids[static_cast<std::size_t>(I)];
       std::sort(k.begin(), k.end());
       faces.push_back({k, {e, f}});
     }

@@ -260,23 +260,34 @@ Partition partition_cells(const Mesh<Dim, Cell>& mesh, int parts, const Partitio
   return partition_from_cell_parts(mesh, parts, std::move(part), PartitionMethod::bisection);
 }
 
-/// `mesh` in the partition's node numbering: node columns permuted, cell corners and node sets
-/// mapped (node sets sorted again); cells, cell ids, face and cell sets unchanged.
+/// `mesh` with its nodes renumbered: node `old_id[id]` becomes node `id` (`old_id` a permutation
+/// of the node ids, `new_id` its inverse). Node columns permuted, cell corners and node sets mapped
+/// (node sets sorted again); cells, cell ids, face and cell sets unchanged.
+template <int Dim, ReferenceCell Cell>
+Mesh<Dim, Cell> renumbered(const Mesh<Dim, Cell>& mesh, std::span<const Index> old_id,
+                           std::span<const Index> new_id) {
+  if (static_cast<Index>(old_id.size()) != mesh.num_nodes() || new_id.size() != old_id.size())
+    raise("renumbered: a numbering of ", old_id.size(), " nodes (inverse ", new_id.size(), ") for a mesh of ",
+          mesh.num_nodes());
+  Mesh<Dim, Cell> m = mesh;
+  for (Index id = 0; id < m.num_nodes(); ++id)
+    m.nodes.col(id) = mesh.nodes.col(old_id[static_cast<std::size_t>(id)]);
+  for (auto& c : m.cells)
+    for (auto& I : c) I = new_id[static_cast<std::size_t>(I)];
+  for (auto& [name, ids] : m.node_sets) {
+    for (auto& I : ids) I = new_id[static_cast<std::size_t>(I)];
+    std::sort(ids.begin(), ids.end());
+  }
+  return m;
+}
+
+/// `mesh` in the partition's node numbering (renumbered with Partition::old_id and new_id).
 template <int Dim, ReferenceCell Cell>
 Mesh<Dim, Cell> renumbered(const Mesh<Dim, Cell>& mesh, const Partition& P) {
   if (P.num_nodes() != mesh.num_nodes() || P.num_cells() != mesh.num_cells())
     raise("renumbered: the partition has ", P.num_nodes(), " nodes and ", P.num_cells(), " cells, the mesh ",
           mesh.num_nodes(), " and ", mesh.num_cells());
-  Mesh<Dim, Cell> m = mesh;
-  for (Index id = 0; id < m.num_nodes(); ++id)
-    m.nodes.col(id) = mesh.nodes.col(P.old_id[static_cast<std::size_t>(id)]);
-  for (auto& c : m.cells)
-    for (auto& I : c) I = P.new_id[static_cast<std::size_t>(I)];
-  for (auto& [name, ids] : m.node_sets) {
-    for (auto& I : ids) I = P.new_id[static_cast<std::size_t>(I)];
-    std::sort(ids.begin(), ids.end());
-  }
-  return m;
+  return renumbered(mesh, std::span<const Index>(P.old_id), std::span<const Index>(P.new_id));
 }
 
 /// The equations part `p` owns, `[first, last)`: those of its nodes, for a DofMap over the

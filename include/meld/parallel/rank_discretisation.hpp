@@ -47,7 +47,7 @@ class RankDiscretisation {
     const AnyCollective any(comm);
     disc_ = std::make_unique<HybridDiscretisation<Dim, Family>>(
         Discretisation<Dim>{renumbered(layout.mesh, partition_), layout.is_efg, layout.level}, family, p,
-        std::span<const Dirichlet<Dim>>(), &mine, &any);
+        std::span<const Dirichlet<Dim>>(), &mine, &any, std::span<const Index>(partition_.old_id));
     ghosts_ = ghost_layer(disc_->mesh(), partition_, rank_, disc_->layout().is_efg, disc_->efg_zone());
   }
 
