@@ -1,6 +1,11 @@
 find_package(doctest 2.4 REQUIRED CONFIG)
 include(doctest)
 
+# The tests build at -O2 in Release (CMake's default there is -O3, which the examples keep): on the
+# two cores of CI it compiles the largest test file in 150 s instead of 191 s (user time, GCC 12),
+# and the suite's run time is dominated by the examples and the MPI runs. Later options win.
+add_compile_options($<$<CONFIG:Release>:-O2>)
+
 # The doctest main is compiled once and shared by every test executable.
 add_library(meld_test_main OBJECT main.cpp)
 target_link_libraries(meld_test_main PUBLIC doctest::doctest)

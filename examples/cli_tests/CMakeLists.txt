@@ -201,8 +201,8 @@ if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
   endif()
   # The adaptive loop over the processes: conversions, refinement, the history transfer and the
   # equilibrium after it as on one process (the node, FE and EFG counts of every row too). The
-  # footing: past the plate's peak the shared adaptation does not yet give the one-process state
-  # (docs/design.md#distributed-runs).
+  # plate past its peak is tests/mpi's (a CLI run past it takes minutes: the example has no
+  # shorter load path than its 15 steps).
   foreach(ranks 2 3)
     meld_mpi_test("adaptive footing on ${ranks} processes: the one-process adaptation and reactions"
                   footing_vertical_cut compare ${ranks} "--steps|3|--max-level|1|--no-vtu")

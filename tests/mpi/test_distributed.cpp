@@ -26,6 +26,7 @@
 #include <cmath>
 #include <memory>
 #include <string>
+#include <type_traits>
 #include <vector>
 
 namespace {
@@ -46,6 +47,31 @@ Index sum_over_ranks(Index v) {
   long long in = v, out = 0;
   MPI_Allreduce(&in, &out, 1, MPI_LONG_LONG, MPI_SUM, PETSC_COMM_WORLD);
   return static_cast<Index>(out);
+}
+
+// What `run` gives on rank 0, on every rank: a one-process reference run once, not once per rank
+// (P of them at once on the cores). `T` is copied as bytes. A failure on rank 0 is one on every rank.
+template <class T, class Run>
+std::vector<T> from_rank_0(Run run) {
+  static_assert(std::is_trivially_copyable_v<T>);
+  std::vector<T> v;
+  long long n = 0;
+  std::string failure;
+  if (world().rank() == 0) {
+    try {
+      v = run();
+      n = static_cast<long long>(v.size());
+    } catch (const meld::Error& e) {
+      failure = e.what();
+      n = -1;
+    }
+  }
+  MPI_Bcast(&n, 1, MPI_LONG_LONG, 0, PETSC_COMM_WORLD);
+  INFO(failure);
+  REQUIRE(n >= 0);
+  v.resize(static_cast<std::size_t>(n));
+  MPI_Bcast(v.data(), static_cast<int>(v.size() * sizeof(T)), MPI_BYTE, 0, PETSC_COMM_WORLD);
+  return v;
 }
 
 // A unit cube of 4 x 4 x 4 hex8; `hybrid`: the cells with x + y < 1 are EFG background cells, a
@@ -530,9 +556,11 @@ TEST_CASE(
     }
     return steps;
   };
+  // On one rank the partition is the identity: nothing to renumber (the other cases run there).
+  if (world().size() == 1) return;
   for (const auto after : {meld::AfterAdaptation::equilibrate, meld::AfterAdaptation::resolve}) {
     CAPTURE(static_cast<int>(after));
-    const auto one = run(false, after);
+    const auto one = from_rank_0<Step>([&] { return run(false, after); });
     const auto many = run(true, after);
     REQUIRE(many.size() == one.size());
     double worst = 0.0;
