@@ -1,9 +1,11 @@
 // Distributed runs at scale (issue 15): the first load step of the all-FE F-bar plate with a hole
-// (J2, the example's boundary conditions, u_y = 0.01) solved by a HybridSolver shared among the
+// (J2, the example's boundary conditions, u_y = 0.15 / steps) solved by a HybridSolver shared among the
 // processes of `mpirun -np P` (meld::petsc_sharing: METIS parts, each process assembling its own
 // cells, Newton's forces summed, PETSc across the processes). One benchmark iteration = that step:
-// 2-3 Newton iterations, each an assembly of the process's points and a distributed linear solve.
-//   BM_DistributedStep/<in-plane>/<layers>/<method>   method 0 mumps, 1 gamg, 2 hypre
+// its Newton iterations, each an assembly of the process's points and a distributed linear solve.
+//   BM_DistributedStep/<in-plane>/<layers>/<method>/<steps>   method 0 mumps, 1 gamg, 2 hypre
+// steps 15: the example's first step (u_y = 0.01, yielding at the hole: 5-6 Newton iterations);
+// steps 150: an elastic first step (u_y = 0.001: 2-3 iterations), for the largest case.
 // Run under mpirun; every process runs the same benchmarks, a fixed single iteration each (Google
 // Benchmark's own iteration count could differ between processes and leave one waiting in a
 // collective call), the time is the slowest process's (manual time), and rank 0 reports.
@@ -51,6 +53,7 @@ double peak_rss_mb() {
 void BM_DistributedStep(benchmark::State& state) {
   const meld::PlateWithHoleDivisions d{static_cast<int>(state.range(0)), static_cast<int>(state.range(1))};
   const auto method = static_cast<meld::PetscParams::Method>(state.range(2));
+  const auto steps = static_cast<double>(state.range(3));
   HS::Params params;
   params.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
   params.adapt.enabled = false;
@@ -66,7 +69,7 @@ void BM_DistributedStep(benchmark::State& state) {
   for (auto _ : state) {
     MPI_Barrier(PETSC_COMM_WORLD);
     const auto t0 = std::chrono::steady_clock::now();
-    const auto rep = solver.advance(1.0 / 15.0, 1, false);
+    const auto rep = solver.advance(1.0 / steps, 1, false);
     const double dt = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     newton = rep.iterations();
     state.SetIterationTime(max_over(dt));
@@ -87,11 +90,14 @@ void BM_DistributedStep(benchmark::State& state) {
   state.counters["reaction"] = solver.reaction("load")[1];
 }
 
-// 10.6k, 41k, 151k, 1.0M equations; mumps where the factor fits, the AMG methods at every size.
+// 10.6k, 41k, 151k equations with every method, the example's first step; 1.0M equations with
+// GAMG (hypre takes 5 times MUMPS's time at 151k; the direct factor reaches this machine's memory
+// near 10^6 equations), an elastic first step; and 151k with GAMG on that step too, to relate the two.
 void sizes(benchmark::internal::Benchmark* b) {
-  for (const auto& [a, l] : {std::pair{3, 4}, std::pair{5, 6}, std::pair{8, 9}, std::pair{15, 17}})
-    for (int m : {0, 1, 2})
-      if (m != 0 || a <= 8) b->Args({a, l, m});
+  for (const auto& [a, l] : {std::pair{3, 4}, std::pair{5, 6}, std::pair{8, 9}})
+    for (int m : {0, 1, 2}) b->Args({a, l, m, 15});
+  b->Args({8, 9, 1, 150});
+  b->Args({15, 17, 1, 150});
 }
 BENCHMARK(BM_DistributedStep)->Apply(sizes)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 

@@ -294,6 +294,63 @@ TEST_CASE("distributed assembly: EFG supports widened on some ranks are widened 
   CHECK(a.widened > 0);
 }
 
+TEST_CASE(
+    "distributed AMG: GAMG on all DOFs (node blocks, rigid-body modes) solves the tangent as LU does, in "
+    "fewer iterations than on the reduced system") {
+  const auto& comm = world();
+  const auto layout = meld::all_fe_discretisation(meld::plate_with_hole_mesh({2, 2}));
+  const auto partition = meld::partition_cells(layout.mesh, comm.size());
+  const meld::DiscretisationParams p;
+  const meld::RankDiscretisation<3, Family> mine(layout, partition, Family(), p, comm);
+  const meld::HybridDiscretisation<3, Family> serial(mine.layout(), Family(), p, {});
+  const auto dofs = model_dofs(mine.mesh());
+  // A tenth of the cube's field: a tangent near the elastic one (on the strongly plastic tangent
+  // GAMG on the reduced system does not reach 1e-10 within 1000 iterations).
+  const Eigen::VectorXd u = 0.1 * cube_displacement(mine.mesh());
+  const auto whole = assemble(serial.points(), serial.fbar_centres(), dofs, u);
+  const auto part = assemble(mine.points(), mine.fbar_centres(), dofs, u);
+  meld::SparseLU lu;
+  REQUIRE(lu.factorize(whole.K) == meld::SolverStatus::ok);
+  Eigen::VectorXd xs;
+  REQUIRE(lu.solve(whole.r, xs) == meld::SolverStatus::ok);
+  // The layout the Newton driver gives (StaticSolver::share_dof_layout).
+  meld::DofLayout dl;
+  dl.dim = 3;
+  dl.coordinates = mine.mesh().nodes;
+  for (Index d = 0; d < dofs.num_dofs(); ++d) dl.equation.push_back(dofs.eq(d));
+  const auto [first, last] = meld::owned_equations(dofs, partition, comm.rank());
+  int its[2] = {0, 0};
+  for (const bool with_layout : {false, true}) {
+    CAPTURE(with_layout);
+    meld::PetscParams params;
+    params.method = meld::PetscParams::Method::gamg;
+    params.forcing = false;  // the fixed tolerance, 1e-10
+    meld::Petsc solver(params, {PETSC_COMM_WORLD, first, last});
+    if (with_layout) solver.set_dof_layout(dl);
+    REQUIRE(solver.factorize(part.K) == meld::SolverStatus::ok);
+    Eigen::VectorXd x;
+    const auto st = solver.solve(part.r, x);
+    INFO(solver.last_reason());
+    REQUIRE(st == meld::SolverStatus::ok);
+    CHECK(solver.all_dofs() == with_layout);
+    if (with_layout) {  // on all DOFs the rows of a process are its nodes' DOFs, in blocks of 3
+      PetscInt r0 = 0, r1 = 0, bs = 0;
+      MatGetOwnershipRange(solver.matrix(), &r0, &r1);
+      MatGetBlockSize(solver.matrix(), &bs);
+      CHECK(bs == 3);
+      CHECK(r0 % 3 == 0);
+      CHECK(r1 % 3 == 0);
+      CHECK(sum_over_ranks(static_cast<Index>(r1 - r0)) == dofs.num_dofs());
+    }
+    const double err = max_over_ranks((x - xs).norm() / xs.norm());
+    its[with_layout ? 1 : 0] = solver.last_iterations();
+    MESSAGE(comm.size(), " ranks, GAMG ", std::string(with_layout ? "on all DOFs" : "on the reduced system"),
+            ": ", solver.last_iterations(), " iterations, solution within ", err, " of LU's");
+    CHECK(err < 1e-8);
+  }
+  CHECK(its[1] < its[0]);
+}
+
 TEST_CASE("distributed runs: bad input on one rank is an error on every rank, not a hang") {
   const auto& comm = world();
   // An inverted FE element: only the rank that owns it meets it while building its FE points.

@@ -146,7 +146,7 @@ struct PetscDistribution {
 ///   (COO insertion sends the rows owned elsewhere), and solve() gives every process the whole
 ///   solution. Every call returns the same status on every process (a process that fails tells the
 ///   others before any collective call that would wait for it). The Krylov methods run on the
-///   reduced system there (no DOF layout yet).
+///   system on all DOFs there too, when the layout is given (each process owning its nodes' DOFs).
 ///
 /// - Assembly: the matrix is a PETSc AIJ matrix filled by COO insertion (MatSetPreallocationCOO
 ///   once per sparsity pattern, MatSetValuesCOO per factorisation), so the symbolic work (the COO
@@ -482,6 +482,8 @@ class Petsc {
     std::swap(comm_, o.comm_);
     std::swap(row0_, o.row0_);
     std::swap(row1_, o.row1_);
+    std::swap(dof0_, o.dof0_);
+    std::swap(dof1_, o.dof1_);
     std::swap(replicated_rhs_, o.replicated_rhs_);
     std::swap(rhs_rows_, o.rhs_rows_);
     std::swap(rhs_values_, o.rhs_values_);
@@ -544,9 +546,8 @@ class Petsc {
     }
     n_eq_ = K.rows();
     const bool krylov = method_ != Method::mumps;
-    full_ = !distributed_ && krylov && layout_.dim > 0 &&
-            layout_.num_dofs() == layout_.dim * layout_.num_nodes() && layout_.num_equations() == n_eq_ &&
-            K.rows() == K.cols();
+    full_ = krylov && layout_.dim > 0 && layout_.num_dofs() == layout_.dim * layout_.num_nodes() &&
+            layout_.num_equations() == n_eq_ && K.rows() == K.cols();
     // The COO entries: K's in its storage order (row and column mapped to DOFs when full), then one
     // identity entry per prescribed DOF. The values are written in the same order each time.
     dof_of_eq_.clear();
@@ -568,6 +569,20 @@ class Petsc {
       prescribed_.clear();
     }
     n_ = full_ ? layout_.num_dofs() : n_eq_;
+    // Distributed on all DOFs: this process owns the DOFs from the first DOF of the node of its
+    // first equation to that of the next process's (the nodes whose DOFs are all prescribed go with
+    // the process before them), and puts the identity rows of those only.
+    dof0_ = 0;
+    dof1_ = n_;
+    if (full_ && distributed_) {
+      const auto node_start = [&](Index q) {
+        return q < n_eq_ ? dof_of_eq_[static_cast<std::size_t>(q)] / layout_.dim * layout_.dim
+                         : static_cast<PetscInt>(n_);
+      };
+      dof0_ = row0_ == 0 ? 0 : node_start(row0_);
+      dof1_ = node_start(row1_);
+      std::erase_if(prescribed_, [&](PetscInt d) { return d < dof0_ || d >= dof1_; });
+    }
     const auto map = [&](Index q) {
       return full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : static_cast<PetscInt>(q);
     };
@@ -586,7 +601,7 @@ class Petsc {
     values_.assign(ci.size(), 0.0);
     const auto n = static_cast<PetscInt>(n_);
     const MPI_Comm comm = distributed_ ? comm_ : PETSC_COMM_SELF;
-    const auto n_local = static_cast<PetscInt>(distributed_ ? row1_ - row0_ : n_);
+    const auto n_local = static_cast<PetscInt>(!distributed_ ? n_ : full_ ? dof1_ - dof0_ : row1_ - row0_);
     if (const auto st = agreed(create_system(comm, n_local, n, ci, cj)); st != SolverStatus::ok) return st;
     key_.set(K);
     rebuild_ = true;
@@ -691,25 +706,33 @@ class Petsc {
   /// pattern when the process's cells touch every node it owns (meld::Partition's ownership rule),
   /// and one that is not is refused the same way.
   SolverStatus load_distributed_rhs(const Eigen::VectorXd& b, double& bnorm) {
+    // The PETSc row of equation q, and the equation of a PETSc row (-1: a prescribed DOF's).
+    const auto row_of = [&](Index q) -> Index { return full_ ? dof_of_eq_[static_cast<std::size_t>(q)] : q; };
+    const auto eq_of = [&](Index r) -> Index {
+      return full_ ? layout_.equation[static_cast<std::size_t>(r)] : r;
+    };
     if (replicated_rhs_) {
       for (Index q = row0_; q < row1_; ++q)
-        if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(q)]) {
+        if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(row_of(q))]) {
           reason_ = detail::cat("distributed solve: equation ", q,
                                 " is owned by this process, but none of its matrix entries touches it");
           return SolverStatus::invalid;
         }
       for (std::size_t k = 0; k < rhs_rows_.size(); ++k) {
-        const Index r = rhs_rows_[k];
-        rhs_values_[k] = r >= row0_ && r < row1_ ? b[r] : 0.0;
+        const Index q = eq_of(rhs_rows_[k]);
+        rhs_values_[k] = q >= row0_ && q < row1_ ? b[q] : 0.0;
       }
     } else {
       for (Index q = 0; q < n_eq_; ++q)
-        if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(q)]) {
+        if (b[q] != 0.0 && !in_rhs_[static_cast<std::size_t>(row_of(q))]) {
           reason_ = detail::cat("distributed solve: the right-hand side has an entry in equation ", q,
                                 ", which no matrix entry of this process touches");
           return SolverStatus::invalid;
         }
-      for (std::size_t k = 0; k < rhs_rows_.size(); ++k) rhs_values_[k] = b[rhs_rows_[k]];
+      for (std::size_t k = 0; k < rhs_rows_.size(); ++k) {
+        const Index q = eq_of(rhs_rows_[k]);
+        rhs_values_[k] = q >= 0 ? b[q] : 0.0;
+      }
     }
     PetscReal norm = 0.0;
     if (!call(VecSetValuesCOO(b_, rhs_values_.data(), INSERT_VALUES), "VecSetValuesCOO") ||
@@ -749,13 +772,18 @@ class Petsc {
   SolverStatus near_null_space() {
     ::Vec coords = nullptr;
     MatNullSpace nsp = nullptr;
-    bool ok = call(VecCreateSeq(PETSC_COMM_SELF, static_cast<PetscInt>(n_), &coords), "VecCreateSeq") &&
-              call(VecSetBlockSize(coords, layout_.dim), "VecSetBlockSize");
+    // Distributed: the coordinates of the DOFs this process owns (its rows of the matrix).
+    const MPI_Comm comm = distributed_ ? comm_ : PETSC_COMM_SELF;
+    bool ok = call(VecCreate(comm, &coords), "VecCreate") &&
+              call(VecSetSizes(coords, static_cast<PetscInt>(dof1_ - dof0_), static_cast<PetscInt>(n_)),
+                   "VecSetSizes") &&
+              call(VecSetBlockSize(coords, layout_.dim), "VecSetBlockSize") &&
+              call(VecSetType(coords, VECSTANDARD), "VecSetType");
     if (ok) {
       PetscScalar* c = nullptr;
       ok = call(VecGetArray(coords, &c), "VecGetArray");
       if (ok) {
-        std::copy(layout_.coordinates.data(), layout_.coordinates.data() + n_, c);
+        std::copy(layout_.coordinates.data() + dof0_, layout_.coordinates.data() + dof1_, c);
         ok = call(VecRestoreArray(coords, &c), "VecRestoreArray");
       }
     }
@@ -972,6 +1000,7 @@ class Petsc {
   bool distributed_ = false;
   MPI_Comm comm_ = MPI_COMM_NULL;
   Index row0_ = 0, row1_ = 0;            // the rows owned here
+  PetscInt dof0_ = 0, dof1_ = 0;         // on all DOFs: the DOFs owned here
   bool replicated_rhs_ = false;          // PetscDistribution::replicated_rhs
   std::vector<PetscInt> rhs_rows_;       // COO pattern of the right-hand side: the rows of our entries
   std::vector<PetscScalar> rhs_values_;  // their values, in that order
