@@ -8,8 +8,10 @@
 // solver = umfpack (meld::Umfpack: the 64-bit interface, AMD or METIS, whichever is cheaper),
 // umfpack_2 (the same with two BLAS threads), umfpack_amd (the same with AMD only), umfpack_legacy (the
 // policy before issue 14: Eigen's UmfPackLU on the 32-bit interface with UMFPACK's default ordering, AMD), lu
-// (Eigen's SparseLU, 10.6k only). Counters: equations, nnz, flops (UMFPACK's estimate), peak_MB (UMFPACK's
-// peak memory of the factorisation), rel_residual. Large cases take minutes to set up; filter them:
+// (Eigen's SparseLU, 10.6k only), mumps and gamg (meld::Petsc: MUMPS LU; GMRES + GAMG on all DOFs with a new
+// hierarchy each time and the forcing term's first tolerance, 1e-4). Counters: equations, nnz, flops
+// (UMFPACK's estimate), peak_MB (UMFPACK's peak memory of the factorisation), rel_residual. Large cases take
+// minutes to set up; filter them:
 //   meld_bench_scale --benchmark_filter='/41'
 
 #include "plate_case.hpp"
@@ -35,6 +37,7 @@ namespace {
 struct System {
   Eigen::SparseMatrix<double> K;
   Eigen::VectorXd b;
+  meld::DofLayout layout;  // for the solvers with the DofLayoutAware hook (AMG on all DOFs)
 };
 
 const System& plate_system(meld::PlateWithHoleDivisions d) {
@@ -46,7 +49,11 @@ const System& plate_system(meld::PlateWithHoleDivisions d) {
   auto trial = c.states();
   Eigen::VectorXd f;
   asmb.assemble(bench::plate_material, c.u_iterate, c.states(), trial, f);
-  return cache[{d.in_plane, d.layers}] = System{asmb.matrix(), -c.dofs().restrict(f)};
+  meld::DofLayout layout;
+  layout.dim = 3;
+  layout.coordinates = c.mesh.nodes;
+  for (meld::Index k = 0; k < c.dofs().num_dofs(); ++k) layout.equation.push_back(c.dofs().eq(k));
+  return cache[{d.in_plane, d.layers}] = System{asmb.matrix(), -c.dofs().restrict(f), std::move(layout)};
 }
 
 #if defined(MELD_HAVE_UMFPACK)
@@ -87,6 +94,17 @@ struct PetscMumps : meld::Petsc {
     return p;
   }
 };
+/// meld::Petsc with GMRES + GAMG on all DOFs (the layout: node blocks, rigid-body modes) and the
+/// Newton driver's forcing term (here, with the same right-hand side each time, the first solve
+/// of a load step's tolerance, 1e-4), but a new hierarchy for every factorisation (no reuse).
+struct PetscGamg : meld::Petsc {
+  PetscGamg() : meld::Petsc(params()) {}
+  static const meld::PetscParams& params() {
+    PetscMumps::session();
+    static const meld::PetscParams p{.method = meld::PetscParams::Method::gamg, .reuse = false};
+    return p;
+  }
+};
 #endif
 
 enum class Phase { iteration, analyze };
@@ -95,6 +113,7 @@ template <class Solver>
 void BM_Scale(benchmark::State& st, meld::PlateWithHoleDivisions d, Phase phase) {
   const System& sys = plate_system(d);
   Solver s;
+  if constexpr (meld::DofLayoutAware<Solver>) s.set_dof_layout(sys.layout);
   Eigen::VectorXd x;
   s.analyze(sys.K);
   if (const auto f = s.factorize(sys.K); f != meld::SolverStatus::ok) {
@@ -165,6 +184,7 @@ void register_solver(const std::string& label, meld::PlateWithHoleDivisions d, c
 #endif
 #if defined(MELD_HAVE_PETSC)
     register_solver<PetscMumps>("mumps", d, size);
+    register_solver<PetscGamg>("gamg", d, size);
 #endif
     if (d.in_plane == 3) register_solver<meld::SparseLU>("lu", d, size);
   }
