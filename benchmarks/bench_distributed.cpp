@@ -38,9 +38,9 @@ namespace {
 
 using HS = meld::HybridSolver<3, meld::CubicSpline, meld::MaxEnt, meld::J2FiniteStrain, meld::Petsc>;
 
-double max_over(double x, MPI_Op op = MPI_MAX) {
+double max_over(double x) {
   double r = x;
-  MPI_Allreduce(&x, &r, 1, MPI_DOUBLE, op, PETSC_COMM_WORLD);
+  MPI_Allreduce(&x, &r, 1, MPI_DOUBLE, MPI_MAX, PETSC_COMM_WORLD);
   return r;
 }
 

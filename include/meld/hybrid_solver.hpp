@@ -369,16 +369,8 @@ class HybridSolver {
       if (dofs != num_nodes() * Dim)
         raise("restore: the checkpoint holds ", dofs, " displacements, its layout has ", num_nodes() * Dim,
               " DOFs");
-      auto renumber = [&](Eigen::VectorXd& u) {
-        if (u.size() != dofs) return;
-        Eigen::VectorXd w(u.size());
-        for (Index id = 0; id < num_nodes(); ++id)
-          w.template segment<Dim>(id * Dim) =
-              u.template segment<Dim>(partition_.old_id[static_cast<std::size_t>(id)] * Dim);
-        u = std::move(w);
-      };
-      renumber(c.displacement);
-      renumber(c.last_increment);
+      renumber_nodal(c.displacement, partition_.old_id);
+      renumber_nodal(c.last_increment, partition_.old_id);
     }
     stage_->engine().restore(std::move(c.displacement), std::move(states), c.load_factor,
                              std::move(c.last_increment), c.last_load_increment);
@@ -525,13 +517,18 @@ class HybridSolver {
       current[static_cast<std::size_t>(serial_id_[id])] = static_cast<Index>(id);
     c.layout.mesh =
         renumbered(c.layout.mesh, std::span<const Index>(current), std::span<const Index>(serial_id_));
-    for (Eigen::VectorXd* u : {&c.displacement, &c.last_increment}) {
-      if (u->size() != static_cast<Index>(n) * Dim) continue;
-      Eigen::VectorXd w(u->size());
-      for (std::size_t I = 0; I < n; ++I)
-        w.template segment<Dim>(static_cast<Index>(I) * Dim) = u->template segment<Dim>(current[I] * Dim);
-      *u = std::move(w);
-    }
+    renumber_nodal(c.displacement, current);
+    renumber_nodal(c.last_increment, current);
+  }
+
+  // A nodal vector (`Dim` values per node) in a new numbering: node `old_id[id]` becomes node `id`.
+  // A vector of another size (an empty increment) is left as it is.
+  static void renumber_nodal(Eigen::VectorXd& u, std::span<const Index> old_id) {
+    if (u.size() != static_cast<Index>(old_id.size()) * Dim) return;
+    Eigen::VectorXd w(u.size());
+    for (std::size_t id = 0; id < old_id.size(); ++id)
+      w.template segment<Dim>(static_cast<Index>(id) * Dim) = u.template segment<Dim>(old_id[id] * Dim);
+    u = std::move(w);
   }
 
   // Per node of the adapted layout partitioned by `part`, its one-process id. plan_adaptation keeps
