@@ -401,14 +401,22 @@ int& process_count() {
 }
 
 // A run over several processes: what it cannot do yet is refused on every process alike, before
-// anything is built; "auto" takes petsc; the processes other than rank 0 print nothing.
+// anything is built; "auto" takes petsc (its automatic method); the processes other than rank 0
+// print nothing.
 Options for_processes(Options o) {
   if (process_count() == 1) return o;
   const std::string why = " (a run over " + std::to_string(process_count()) + " processes, mpirun)";
   if (o.study) meld::raise("--study runs on one process only", why);
   if (o.write_fields || !o.reference.empty())
     meld::raise("--write-fields and --reference run on one process only", why);
-  if (o.solver == "auto") o.solver = "petsc";
+  if (o.solver == "auto") {
+    // petsc, with its automatic method (MUMPS while its factor fits in memory, GAMG beyond) unless
+    // the command line names one (-meld_method).
+    o.solver = "petsc";
+    PetscBool given = PETSC_FALSE;
+    PetscOptionsHasName(nullptr, "meld_", "-method", &given);
+    if (!given) PetscOptionsSetValue(nullptr, "-meld_method", "auto");
+  }
   if (o.solver != "petsc")
     meld::raise("--solver ", o.solver, " runs on one process only", why, ": use --solver petsc");
   if (process_rank() != 0) o.quiet = true;

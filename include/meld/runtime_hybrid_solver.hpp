@@ -63,7 +63,9 @@ template <int Dim, ConstitutiveModel Material>
 RunNeeds solver_needs(const RuntimeParams<Dim, Material>& p, const Discretisation<Dim>& start) {
   const bool efg = count_efg_cells(start) > 0;
   const bool required = p.fbar || !has_symmetric_tangent<Material>;
-  return {{.unsymmetric = required}, {.unsymmetric = required || (p.vci && (p.adapt.enabled || efg))}};
+  const Index equations = Dim * start.mesh.num_nodes();  // the prescribed DOFs are not known yet
+  return {{.unsymmetric = required, .equations = equations},
+          {.unsymmetric = required || (p.vci && (p.adapt.enabled || efg)), .equations = equations}};
 }
 
 template <int Dim, ConstitutiveModel Material, class Weight = CubicSpline>
@@ -155,6 +157,15 @@ auto RuntimeHybridSolver<Dim, Material, Weight>::make(Discretisation<Dim> start,
       hp.fe.volume_stabilisation = p.fe_stabilisation;
       hp.efg.volume_stabilisation = p.efg_stabilisation;
       hp.adapt = p.adapt;
+#if defined(MELD_HAVE_PETSC)
+      if constexpr (std::is_same_v<S, Petsc>) {
+        // "auto" on a large system: MUMPS while it fits in memory, GAMG beyond (auto_linear_solver).
+        if (p.solver == "auto") {
+          hp.solver.method = PetscParams::Method::automatic;
+          hp.solver.symmetric = !needs.preferred.unsymmetric;
+        }
+      }
+#endif
       return Variant(std::in_place_type<H>, std::move(start), hp);
     };
     return p.family == "mls" ? construct.template operator()<MLS>() : construct.template operator()<MaxEnt>();

@@ -349,6 +349,31 @@ TEST_CASE(
     CHECK(err < 1e-8);
   }
   CHECK(its[1] < its[0]);
+
+  // Method::automatic: MUMPS within the budget (every process's share of its machine's memory),
+  // GAMG on all DOFs beyond it (a budget of half MUMPS's estimate); the same choice on every rank.
+  double estimate = 0.0;
+  for (const bool tight : {false, true}) {
+    CAPTURE(tight);
+    meld::PetscParams params;
+    params.method = meld::PetscParams::Method::automatic;
+    params.forcing = false;
+    params.memory_budget = tight ? 0.5 * estimate : 0.0;
+    meld::Petsc solver(params, {PETSC_COMM_WORLD, first, last});
+    solver.set_dof_layout(dl);
+    REQUIRE(solver.factorize(part.K) == meld::SolverStatus::ok);
+    Eigen::VectorXd x;
+    REQUIRE(solver.solve(part.r, x) == meld::SolverStatus::ok);
+    using M = meld::PetscParams::Method;
+    CHECK(solver.method() == (tight ? M::gamg : M::mumps));
+    CHECK(solver.all_dofs() == tight);
+    CHECK(solver.direct_memory_estimate() > 0.0);
+    CHECK(max_over_ranks(solver.direct_memory_estimate()) ==
+          -max_over_ranks(-solver.direct_memory_estimate()));
+    CHECK(max_over_ranks(solver.memory_budget()) == -max_over_ranks(-solver.memory_budget()));
+    if (!tight) estimate = solver.direct_memory_estimate();
+    CHECK(max_over_ranks((x - xs).norm() / xs.norm()) < 1e-8);
+  }
 }
 
 TEST_CASE("distributed runs: bad input on one rank is an error on every rank, not a hang") {
@@ -615,7 +640,12 @@ TEST_CASE(
   };
   // On one rank the partition is the identity: nothing to renumber (the other cases run there).
   if (world().size() == 1) return;
-  for (const auto after : {meld::AfterAdaptation::equilibrate, meld::AfterAdaptation::resolve}) {
+  // One mode per rank count (the suite runs 2 and 3 ranks; each mode costs as much as the other):
+  // equilibrate, the default, on 2 ranks, resolve on 3, both on other counts.
+  std::vector<meld::AfterAdaptation> modes;
+  if (world().size() != 3) modes.push_back(meld::AfterAdaptation::equilibrate);
+  if (world().size() != 2) modes.push_back(meld::AfterAdaptation::resolve);
+  for (const auto after : modes) {
     CAPTURE(static_cast<int>(after));
     const auto one = from_rank_0<Step>([&] { return run(false, after); });
     const auto many = run(true, after);
@@ -672,47 +702,59 @@ TEST_CASE(
     s->prescribe(conditions);
     return s;
   };
-  // Uninterrupted, on one process and shared; the checkpoints after step 2 (an adapted stage).
-  auto one = solver(false), many = solver(true);
+  // Uninterrupted, shared and on one process (on rank 0 only: one reference, not one per rank on
+  // the cores); the checkpoints after step 2 (an adapted stage).
+  const bool root = world().rank() == 0;
+  auto one = root ? solver(false) : nullptr;
+  auto many = solver(true);
   meld::Checkpoint<3> c_one, c_many;
   for (int step = 1; step <= 3; ++step) {
-    one->advance(step / 3.0, step);
+    if (one) one->advance(step / 3.0, step);
     many->advance(step / 3.0, step);
     if (step == 2) {
-      c_one = one->checkpoint();
+      if (one) c_one = one->checkpoint();
       c_many = many->checkpoint();
     }
   }
-  REQUIRE(c_many.layout.is_efg.size() == c_one.layout.is_efg.size());
-  CHECK(c_many.layout.is_efg == c_one.layout.is_efg);  // cells keep their indices
-  // The layout and the displacements in the one-process numbering: the one-process checkpoint.
-  CHECK(c_many.layout.mesh.cells == c_one.layout.mesh.cells);
-  CHECK(c_many.layout.mesh.nodes == c_one.layout.mesh.nodes);
-  CHECK(c_many.layout.mesh.node_sets == c_one.layout.mesh.node_sets);
-  REQUIRE(c_many.displacement.size() == c_one.displacement.size());
-  CHECK((c_many.displacement - c_one.displacement).cwiseAbs().maxCoeff() <=
-        1e-10 * c_one.displacement.cwiseAbs().maxCoeff());
+  // The one-process figures, on every rank.
+  double r_one = one ? one->reaction("load")[1] : 0.0;
+  long long counts[2] = {one ? static_cast<long long>(one->num_nodes()) : 0,
+                         one ? static_cast<long long>(one->num_efg_cells()) : 0};
+  MPI_Bcast(&r_one, 1, MPI_DOUBLE, 0, PETSC_COMM_WORLD);
+  MPI_Bcast(counts, 2, MPI_LONG_LONG, 0, PETSC_COMM_WORLD);
+  const double r_many = many->reaction("load")[1];  // collective: on every rank
   CHECK(count_efg_cells(c_many.layout) > 0);
-  // The history of every point, in one-process order, whatever the ranks.
-  REQUIRE(c_many.history.size() == c_one.history.size());
-  double worst = 0.0, size = 0.0;
-  for (std::size_t i = 0; i < c_one.history.size(); ++i) {
-    worst = std::max(worst, std::abs(c_many.history[i] - c_one.history[i]));
-    size = std::max(size, std::abs(c_one.history[i]));
-  }
-  CHECK(worst <= 1e-10 * size);
   CHECK(c_many.load_factor == doctest::Approx(2.0 / 3.0));
-  // Continued from the shared checkpoint on the ranks, and on one process.
+  if (root) {
+    REQUIRE(c_many.layout.is_efg.size() == c_one.layout.is_efg.size());
+    CHECK(c_many.layout.is_efg == c_one.layout.is_efg);  // cells keep their indices
+    // The layout and the displacements in the one-process numbering: the one-process checkpoint.
+    CHECK(c_many.layout.mesh.cells == c_one.layout.mesh.cells);
+    CHECK(c_many.layout.mesh.nodes == c_one.layout.mesh.nodes);
+    CHECK(c_many.layout.mesh.node_sets == c_one.layout.mesh.node_sets);
+    REQUIRE(c_many.displacement.size() == c_one.displacement.size());
+    CHECK((c_many.displacement - c_one.displacement).cwiseAbs().maxCoeff() <=
+          1e-10 * c_one.displacement.cwiseAbs().maxCoeff());
+    // The history of every point, in one-process order, whatever the ranks.
+    REQUIRE(c_many.history.size() == c_one.history.size());
+    double worst = 0.0, size = 0.0;
+    for (std::size_t i = 0; i < c_one.history.size(); ++i) {
+      worst = std::max(worst, std::abs(c_many.history[i] - c_one.history[i]));
+      size = std::max(size, std::abs(c_one.history[i]));
+    }
+    CHECK(worst <= 1e-10 * size);
+  }
+  // Continued from the shared checkpoint on the ranks, and on one process (rank 0).
   for (const bool shared : {true, false}) {
+    if (!shared && !root) continue;
     CAPTURE(shared);
     auto again = solver(shared);
     again->restore(c_many);
     const auto rep = again->advance(1.0, 3);
     CHECK(!rep.adapt.rejected);
-    CHECK(again->num_nodes() == one->num_nodes());
-    CHECK(again->num_efg_cells() == one->num_efg_cells());
-    const double r = again->reaction("load")[1], r_one = one->reaction("load")[1],
-                 r_many = many->reaction("load")[1];
+    CHECK(again->num_nodes() == counts[0]);
+    CHECK(again->num_efg_cells() == counts[1]);
+    const double r = again->reaction("load")[1];
     MESSAGE(world().size(), " ranks, restored ", std::string(shared ? "shared" : "on one process"),
             ": step 3 reaction ", r, " against ", r_one, " (one process) and ", r_many, " (shared)");
     CHECK(std::abs(r - r_one) <= 1e-8 * std::abs(r_one));

@@ -9,6 +9,7 @@
 #include <meld/mesh/generators.hpp>
 #include <meld/solve/eigen_solvers.hpp>
 #include <meld/solve/petsc.hpp>
+#include <meld/solve/solver_choice.hpp>
 
 #include <doctest/doctest.h>
 
@@ -209,6 +210,55 @@ TEST_CASE("GMRES + GAMG with the rigid-body near-null space solves the F-bar pla
   mismatched.set_dof_layout(wrong);
   CHECK(petsc_error(mismatched, t, false) <= 1e-8);
   CHECK_FALSE(mismatched.all_dofs());
+}
+
+TEST_CASE(
+    "Method::automatic: MUMPS while its own estimate fits the memory budget, GAMG on all DOFs beyond it") {
+  using M = meld::PetscParams::Method;
+  const Tangent& t = fbar_tangent();
+  // The default budget: half of this machine's memory, far more than this tangent's factor needs.
+  meld::Petsc roomy({.method = M::automatic});
+  CHECK(petsc_error(roomy, t, true) <= 1e-12);
+  CHECK(roomy.method() == M::mumps);
+  CHECK_FALSE(roomy.all_dofs());
+  CHECK(roomy.pc_type() == "lu");
+  const double estimate = roomy.direct_memory_estimate();
+  MESSAGE("MUMPS's estimate of its factorisation: ", estimate / 1e6, " MB; budget ",
+          roomy.memory_budget() / 1e9, " GB");
+  CHECK(estimate > 8.0 * static_cast<double>(t.K.nonZeros()));  // at least the matrix's values
+  CHECK(estimate < roomy.memory_budget());
+  CHECK(roomy.memory_budget() > 1e8);
+  // The same pattern again: no new decision, no new analysis.
+  Eigen::VectorXd x;
+  REQUIRE(roomy.factorize(t.K) == meld::SolverStatus::ok);
+  REQUIRE(roomy.solve(t.b, x) == meld::SolverStatus::ok);
+  CHECK(roomy.method() == M::mumps);
+
+  // A budget below the estimate: GMRES + GAMG on all DOFs, with the rigid-body modes.
+  meld::Petsc tight({.method = M::automatic, .memory_budget = 0.5 * estimate, .forcing = false});
+  CHECK(petsc_error(tight, t, true) <= 1e-8);
+  CHECK(tight.method() == M::gamg);
+  CHECK(tight.all_dofs());
+  CHECK(tight.pc_type() == "gamg");
+  CHECK(tight.direct_memory_estimate() == doctest::Approx(estimate));
+  CHECK(contains(view(tight), "has attached near null space"));
+
+  // The option -method auto chooses it too.
+  meld::Petsc by_option({.options = "-method auto"});
+  CHECK(petsc_error(by_option, t, true) <= 1e-12);
+  CHECK(by_option.method() == M::mumps);
+  CHECK(by_option.direct_memory_estimate() == doctest::Approx(estimate));
+}
+
+TEST_CASE("auto: petsc (its automatic method) from auto_petsc_equations on, while PETSc runs") {
+  const meld::Index large = meld::auto_petsc_equations;
+  CHECK(meld::auto_linear_solver({.unsymmetric = true, .equations = large}) == "petsc");
+  CHECK(meld::auto_linear_solver({.unsymmetric = false, .equations = 10 * large}) == "petsc");
+  // Below it, or of unknown size, the one-process rule.
+  const std::string_view small = meld::auto_linear_solver({.unsymmetric = true, .equations = large - 1});
+  CHECK(small == meld::auto_linear_solver({.unsymmetric = true}));
+  CHECK(small != "petsc");
+  CHECK(meld::resolve_linear_solver("auto", {.unsymmetric = true, .equations = large}) == "petsc");
 }
 
 TEST_CASE("GMRES + BoomerAMG (HMIS, ext+i) solves the F-bar plate tangent") {

@@ -103,6 +103,11 @@ TEST_CASE(
   CHECK(sym != "cg");
   CHECK(meld::resolve_linear_solver("auto", {.unsymmetric = true}) == unsym);
   CHECK(meld::resolve_linear_solver("auto", {}) == sym);
+  // Without PETSc running (this program does not initialise it), size changes nothing.
+  CHECK(meld::auto_linear_solver({.unsymmetric = true, .equations = 100 * meld::auto_petsc_equations}) ==
+        unsym);
+  CHECK(meld::auto_linear_solver({.unsymmetric = false, .equations = 100 * meld::auto_petsc_equations}) ==
+        sym);
 }
 
 TEST_CASE("resolve_linear_solver passes a suitable name through and refuses the others with a sentence") {

@@ -20,6 +20,7 @@
 #include <meld/solve/direct_solver.hpp>
 
 #include <petscksp.h>
+#include <unistd.h>
 
 #include <Eigen/SparseCore>
 
@@ -27,12 +28,21 @@
 #include <cctype>
 #include <cmath>
 #include <cstring>
+#include <limits>
 #include <string>
 #include <string_view>
 #include <utility>
 #include <vector>
 
 namespace meld {
+
+/// Whether PETSc is initialised and not yet finalised (meld::Petsc can work).
+inline bool petsc_running() noexcept {
+  PetscBool up = PETSC_FALSE, down = PETSC_FALSE;
+  PetscInitialized(&up);
+  PetscFinalized(&down);
+  return up && !down;
+}
 
 /// PETSc (and MPI) for the lifetime of the object: PetscInitialize in the constructor,
 /// PetscFinalize in the destructor, both only when PETSc was not initialised before (a session
@@ -91,12 +101,20 @@ struct PetscParams {
     mumps,  ///< direct: KSPPREONLY + LU (or Cholesky, `symmetric`) by MUMPS
     gamg,   ///< GMRES (right preconditioned) + PETSc GAMG, rigid-body near-null space from the layout
     hypre,  ///< GMRES (right preconditioned) + hypre BoomerAMG, HMIS coarsening, ext+i interpolation
+    /// mumps where MUMPS's analysis of the pattern estimates that its factorisation fits in
+    /// memory_budget, gamg otherwise; decided once per pattern (docs/design.md#petsc)
+    automatic,
   };
-  /// The method; the option `-<prefix>method mumps|gamg|hypre` (`-meld_method gamg`) overrides it.
+  /// The method; the option `-<prefix>method mumps|gamg|hypre|auto` (`-meld_method gamg`) overrides it.
   Method method = Method::mumps;
   /// The matrix is symmetric: MUMPS LDL^T (Cholesky with SYM = 2, negative pivots allowed: the
   /// tangent past a limit point is indefinite) instead of LU. Ignored by the Krylov methods.
   bool symmetric = false;
+  /// Method::automatic: the memory (bytes per process) a MUMPS factorisation may take, against
+  /// MUMPS's own estimate after its analysis (INFOG(16), the largest of the processes, in-core);
+  /// 0: memory_fraction of this machine's physical memory, shared among the processes on it.
+  double memory_budget = 0.0;
+  double memory_fraction = 0.5;
   /// Options-database prefix of this solver (the KSP, its PC and the factor matrix).
   std::string prefix = "meld_";
   /// Read the plain options too (-ksp_*, -pc_*, -mg_*, -mat_mumps_*), where no prefixed one is given.
@@ -240,10 +258,12 @@ class Petsc {
     if (any_process(!ksp_ || !key_.same(K))) {
       if (const auto st = build(K); st != SolverStatus::ok) return st;
     }
+    if (method_ == Method::automatic)
+      if (const auto st = settle_automatic(K); st != SolverStatus::ok) return st;
     fill_values(K);
     if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO"))
       return agreed(error_status());
-    const bool krylov = method_ != Method::mumps;
+    const bool krylov = krylov_method();
     const bool reuse = krylov && p_.reuse && !rebuild_ && setups_ > 0;
     if (!call(PCSetReusePreconditioner(pc_, reuse ? PETSC_TRUE : PETSC_FALSE), "PCSetReusePreconditioner"))
       return error_status();
@@ -300,8 +320,13 @@ class Petsc {
   /// the factorize() calls when a hierarchy is reused.
   int setups() const { return setups_; }
   /// The method in use: Params::method, or the one the option `-<prefix>method` chose at the last
-  /// analysis.
+  /// analysis; for Method::automatic, what it chose at the last factorisation (automatic between an
+  /// analysis and the factorisation that decides).
   Method method() const { return method_; }
+  /// Method::automatic: MUMPS's estimate (bytes, the largest of the processes) of its factorisation
+  /// of the current pattern, and the budget it was held against (0 before the first decision).
+  double direct_memory_estimate() const { return direct_estimate_; }
+  double memory_budget() const { return budget_; }
   /// Whether the last solve ran on all DOFs with identity rows for the prescribed ones (the layout).
   bool all_dofs() const { return full_; }
   /// The KSP and PC types after the options were applied ("" before the first analysis).
@@ -434,12 +459,7 @@ class Petsc {
     PetscErrorCode code_ = 0;
   };
 
-  static bool petsc_running() {
-    PetscBool up = PETSC_FALSE, down = PETSC_FALSE;
-    PetscInitialized(&up);
-    PetscFinalized(&down);
-    return up && !down;
-  }
+  static bool petsc_running() { return meld::petsc_running(); }
   SolverStatus not_initialised() {
     reason_ = "PETSc is not initialised (create a meld::PetscSession in main(), or call PetscInitialize)";
     return SolverStatus::invalid;
@@ -453,6 +473,8 @@ class Petsc {
   void swap(Petsc& o) noexcept {
     std::swap(p_, o.p_);
     std::swap(method_, o.method_);
+    std::swap(direct_estimate_, o.direct_estimate_);
+    std::swap(budget_, o.budget_);
     std::swap(layout_, o.layout_);
     std::swap(key_, o.key_);
     std::swap(A_, o.A_);
@@ -535,7 +557,8 @@ class Petsc {
   }
 
   /// The system for the pattern of K: the COO map, the matrix, the vectors and the configured KSP.
-  SolverStatus build(const Eigen::SparseMatrix<double>& K) {
+  /// With `decided` (Method::automatic's choice for this pattern) instead of the configured method.
+  SolverStatus build(const Eigen::SparseMatrix<double>& K, Method decided = Method::automatic) {
     destroy();
     reason_.clear();
     if (distributed_) {
@@ -544,8 +567,9 @@ class Petsc {
     } else if (const auto st = choose_method(); st != SolverStatus::ok) {
       return st;
     }
+    if (method_ == Method::automatic && decided != Method::automatic) method_ = decided;
     n_eq_ = K.rows();
-    const bool krylov = method_ != Method::mumps;
+    const bool krylov = krylov_method();
     full_ = krylov && layout_.dim > 0 && layout_.num_dofs() == layout_.dim * layout_.num_nodes() &&
             layout_.num_equations() == n_eq_ && K.rows() == K.cols();
     // The COO entries: K's in its storage order (row and column mapped to DOFs when full), then one
@@ -621,7 +645,7 @@ class Petsc {
         !call(MatSetPreallocationCOO(A_, static_cast<PetscCount>(ci.size()), ci.data(), cj.data()),
               "MatSetPreallocationCOO"))
       return error_status();
-    if (p_.symmetric && method_ == Method::mumps &&
+    if (p_.symmetric && !krylov_method() &&
         (!call(MatSetOption(A_, MAT_SYMMETRIC, PETSC_TRUE), "MatSetOption") ||
          !call(MatSetOption(A_, MAT_SYMMETRY_ETERNAL, PETSC_TRUE), "MatSetOption")))
       return error_status();
@@ -757,15 +781,73 @@ class Petsc {
     const std::string_view v = value;
     if (v == "mumps")
       method_ = Method::mumps;
+    else if (v == "auto")
+      method_ = Method::automatic;
     else if (v == "gamg")
       method_ = Method::gamg;
     else if (v == "hypre")
       method_ = Method::hypre;
     else {
-      reason_ = detail::cat("-", p_.prefix, "method: expected mumps, gamg or hypre, got '", v, "'");
+      reason_ = detail::cat("-", p_.prefix, "method: expected mumps, gamg, hypre or auto, got '", v, "'");
       return SolverStatus::invalid;
     }
     return SolverStatus::ok;
+  }
+
+  /// Method::automatic on a new system (set up for MUMPS, as an undecided automatic is): MUMPS's
+  /// analysis of `K` on a factor of its own gives the estimate of its factorisation's memory
+  /// (INFOG(16), MB, the largest of the processes; the same on every process); within the budget
+  /// the system stays MUMPS's (PCSetUp analyses again: one more analysis per pattern, about a fifth
+  /// of a factorisation), beyond it, or when the analysis itself runs out of memory, the system is
+  /// built again for GAMG on all DOFs.
+  SolverStatus settle_automatic(const Eigen::SparseMatrix<double>& K) {
+    fill_values(K);
+    if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO"))
+      return agreed(error_status());
+    ::Mat F = nullptr;
+    MatFactorInfo info;
+    MatFactorInfoInitialize(&info);
+    const MatFactorType type = p_.symmetric ? MAT_FACTOR_CHOLESKY : MAT_FACTOR_LU;
+    PetscInt mb = -1, infog1 = 0;
+    bool ok = call(MatGetFactor(A_, MATSOLVERMUMPS, type, &F), "MatGetFactor");
+    if (ok) {
+      const PetscErrorCode code = p_.symmetric ? MatCholeskyFactorSymbolic(F, A_, nullptr, &info)
+                                               : MatLUFactorSymbolic(F, A_, nullptr, nullptr, &info);
+      MatMumpsGetInfog(F, 1, &infog1);
+      if (code == 0 && infog1 >= 0)
+        ok = call(MatMumpsGetInfog(F, 16, &mb), "MatMumpsGetInfog");
+      else if (code != 0 && infog1 == 0)
+        ok = call(code, "MatLUFactorSymbolic");  // not MUMPS's failure: an error of its own
+    }
+    MatDestroy(&F);
+    if (const auto st = agreed(ok ? SolverStatus::ok : error_status()); st != SolverStatus::ok) return st;
+    budget_ = budget();
+    direct_estimate_ = mb >= 0 ? 1e6 * static_cast<double>(mb) : std::numeric_limits<double>::infinity();
+    if (direct_estimate_ <= budget_) {
+      method_ = Method::mumps;
+      return SolverStatus::ok;
+    }
+    return build(K, Method::gamg);
+  }
+
+  /// The memory a direct factorisation may take on this process (Params::memory_budget, or its
+  /// share of the physical memory of the machine it runs on); the smallest of the processes.
+  double budget() const {
+    double b = p_.memory_budget;
+    if (!(b > 0.0)) {
+      const long pages = sysconf(_SC_PHYS_PAGES), page = sysconf(_SC_PAGE_SIZE);
+      int local = 1;
+      if (distributed_) {
+        MPI_Comm node = MPI_COMM_NULL;
+        if (MPI_Comm_split_type(comm_, MPI_COMM_TYPE_SHARED, 0, MPI_INFO_NULL, &node) == MPI_SUCCESS) {
+          MPI_Comm_size(node, &local);
+          MPI_Comm_free(&node);
+        }
+      }
+      b = p_.memory_fraction * static_cast<double>(pages) * static_cast<double>(page) / std::max(local, 1);
+    }
+    if (distributed_) MPI_Allreduce(MPI_IN_PLACE, &b, 1, MPI_DOUBLE, MPI_MIN, comm_);
+    return b;
   }
 
   /// The six (three in 2D) rigid-body modes of the node coordinates, GAMG's near-null space.
@@ -796,7 +878,7 @@ class Petsc {
 
   /// The method of the typed Params, then the options database (global, prefixed, Params::options).
   SolverStatus configure() {
-    const bool krylov = method_ != Method::mumps;
+    const bool krylov = krylov_method();
     bool ok = true;
     if (krylov) {
       ok = call(KSPSetType(ksp_, KSPGMRES), "KSPSetType") &&
@@ -904,7 +986,7 @@ class Petsc {
   /// The Eisenstat-Walker tolerance of a solve with right-hand side norm `bnorm`.
   double tolerance(double bnorm) const {
     if (fixed_rtol_ > 0.0) return fixed_rtol_;
-    if (method_ == Method::mumps || !p_.forcing) return p_.rtol;
+    if (!krylov_method() || !p_.forcing) return p_.rtol;
     if (!(prev_bnorm_ > 0.0)) return p_.rtol_max;
     const double ratio = bnorm / prev_bnorm_;
     return std::clamp(0.9 * ratio * ratio, p_.rtol, std::max(p_.rtol, p_.rtol_max));
@@ -959,10 +1041,10 @@ class Petsc {
     if (!call(VecRestoreArrayRead(whole, &r), "VecRestoreArrayRead")) return error_status();
     if (!x.allFinite()) {
       reason_ = "the solution is not finite";
-      return method_ == Method::mumps ? SolverStatus::factorization_failed : SolverStatus::not_converged;
+      return !krylov_method() ? SolverStatus::factorization_failed : SolverStatus::not_converged;
     }
     // Reuse rule: decades of residual reduction per iteration against the first solve after a build.
-    if (method_ != Method::mumps && its > 0 && rnorm > 0.0 && bnorm_ > 0.0) {
+    if (krylov_method() && its > 0 && rnorm > 0.0 && bnorm_ > 0.0) {
       const double rate = std::log10(bnorm_ / rnorm) / static_cast<double>(its);
       if (rate0_ <= 0.0)
         rate0_ = rate;
@@ -974,6 +1056,8 @@ class Petsc {
 
   Params p_;
   Method method_ = Method::mumps;  // Params::method, or the option -<prefix>method
+  bool krylov_method() const { return method_ == Method::gamg || method_ == Method::hypre; }
+  double direct_estimate_ = 0.0, budget_ = 0.0;  // Method::automatic's last decision
   DofLayout layout_;
   detail::PatternKey key_;
   ::Mat A_ = nullptr;

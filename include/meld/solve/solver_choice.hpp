@@ -15,6 +15,7 @@
 /// auto_linear_solver.
 
 #include <meld/core/error.hpp>
+#include <meld/core/types.hpp>
 #include <meld/solve/linear_solvers.hpp>
 
 #include <array>
@@ -31,7 +32,18 @@ struct SolverNeeds {
   /// meld::has_symmetric_tangent): a `symmetric_only` solver would silently lose Newton's
   /// quadratic convergence, so it is refused.
   bool unsymmetric = false;
+  /// The system's size where known (0: not known), for "auto": from meld::auto_petsc_equations
+  /// on, PETSc's automatic method.
+  Index equations = 0;
 };
+
+/// From this many equations on, "auto" takes meld::Petsc (where it is in the build and PETSc is
+/// running) with PetscParams::Method::automatic: MUMPS while MUMPS's own estimate of its factor
+/// fits in this machine's memory, GMRES + GAMG on all DOFs beyond. Below it UMFPACK (or CHOLMOD)
+/// needs no MPI and is as fast as MUMPS on one process; from about 2 x 10^5 equations on, a direct
+/// factor of a 3D tangent takes gigabytes (the F-bar plate at 151k equations: UMFPACK 1.7 GB, MUMPS
+/// 5 GB) and grows as n^(4/3), so the memory check matters (docs/benchmarks.md).
+inline constexpr Index auto_petsc_equations = 200'000;
 
 namespace detail {
 
@@ -88,12 +100,16 @@ constexpr bool has_linear_solver(std::string_view name) noexcept {
   return false;
 }
 
-/// The solver "auto" stands for: for an unsymmetric system UMFPACK where present, else SparseLU;
-/// for a symmetric one CHOLMOD where present, else SimplicialLDLT (LDL^T: the tangent past a limit
-/// point is indefinite). The SuiteSparse ones are the faster where they exist: CHOLMOD about 3 times
-/// LDL^T on the 3905-node plate, UMFPACK about 3 times SparseLU on the refined EFG zones
-/// (docs/benchmarks.md).
-constexpr std::string_view auto_linear_solver(SolverNeeds needs) noexcept {
+/// The solver "auto" stands for: petsc (its automatic method) for a system of at least
+/// auto_petsc_equations where PETSc is in the build and running; otherwise for an unsymmetric
+/// system UMFPACK where present, else SparseLU; for a symmetric one CHOLMOD where present, else
+/// SimplicialLDLT (LDL^T: the tangent past a limit point is indefinite). The SuiteSparse ones are
+/// the faster where they exist: CHOLMOD about 3 times LDL^T on the 3905-node plate, UMFPACK about 3
+/// times SparseLU on the refined EFG zones (docs/benchmarks.md).
+inline std::string_view auto_linear_solver(SolverNeeds needs) noexcept {
+#if defined(MELD_HAVE_PETSC)
+  if (needs.equations >= auto_petsc_equations && petsc_running()) return "petsc";
+#endif
   if (needs.unsymmetric) return has_linear_solver("umfpack") ? "umfpack" : "lu";
   return has_linear_solver("cholmod") ? "cholmod" : "ldlt";
 }
