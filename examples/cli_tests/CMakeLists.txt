@@ -8,7 +8,6 @@ set(cli_script ${CMAKE_CURRENT_SOURCE_DIR}/run_cli.cmake)
 set(cli_inputs ${CMAKE_CURRENT_SOURCE_DIR}/inputs)
 set(cli_work ${CMAKE_CURRENT_BINARY_DIR}/work)
 file(MAKE_DIRECTORY ${cli_work})
-file(TOUCH ${cli_work}/a_file)
 
 # meld_cli_test(NAME <name> PROGRAM <target> ARGS <a|b|c> | SHELL <line>, STDERR <regex> [STDOUT_ANY]
 #               [STATUS <exit status, default 1>])
@@ -29,7 +28,12 @@ function(meld_cli_test)
   if(T_BIG_CSV)
     list(APPEND defs -DBIG_CSV=${T_BIG_CSV})
   endif()
-  add_test(NAME "cli: ${T_NAME}" COMMAND ${CMAKE_COMMAND} ${defs} -P ${cli_script} WORKING_DIRECTORY ${cli_work})
+  # A directory of its own: tests that write (--output out) run side by side under ctest -j.
+  string(MAKE_C_IDENTIFIER "${T_NAME}" dir)
+  set(work ${cli_work}/${dir})
+  file(MAKE_DIRECTORY ${work})
+  file(TOUCH ${work}/a_file)
+  add_test(NAME "cli: ${T_NAME}" COMMAND ${CMAKE_COMMAND} ${defs} -P ${cli_script} WORKING_DIRECTORY ${work})
   set_tests_properties("cli: ${T_NAME}" PROPERTIES LABELS cli ENVIRONMENT "OMP_NUM_THREADS=1")
 endfunction()
 
@@ -90,7 +94,7 @@ if(NOT MELD_SANITIZE)
   meld_cli_test(NAME "footing --divisions 128" SHELL "ulimit -v 4000000 && exec ${footing} --divisions 128 --steps 1 --quiet --output out"
                 STDERR "--divisions 128: a mesh of 2146689 nodes needs an estimated .* GB or more")
   # Running out of memory is one line naming what the program was doing.
-  meld_cli_test(NAME "shape_functions out of memory" BIG_CSV ${cli_work}/big.csv
+  meld_cli_test(NAME "shape_functions out of memory" BIG_CSV ${cli_work}/shape_functions_out_of_memory/big.csv
                 SHELL "ulimit -v 24000 && exec ${shapes} --quiet --output out --nodes big.csv --points big.csv"
                 STDERR "shape_functions: error: out of memory while reading the nodes")
   # A write that fails (a file-size limit, as a full disk) carries the system's reason.
@@ -113,10 +117,12 @@ meld_cli_test(NAME "plate --reference of its own fields: zero true error"
 
 # The restart (issue 17): a run killed (SIGKILL) right after a step and continued with --restart
 # writes the same files, byte for byte, as the uninterrupted run; a damaged restart state and a
-# restart with other options are refused (run_restart.cmake). The plate adapts in steps 2, 3 and 4
-# (conversion, refinement): killed after step 1 (the restart's step 2 extrapolates from step 1's
-# increment) and, restarted, after step 3 (an adapted discretisation is restored); the footing runs
-# on a fixed mesh.
+# restart with other options are refused (run_restart.cmake). The plate converts in step 1 and
+# refines in step 2 (303 -> 595 nodes; a cut-back in steps 2 and 3): killed after step 1 (the
+# restart restores the converted discretisation, and its step 2 extrapolates from step 1's
+# increment) and, restarted, after step 3 (the refined stage is restored); the footing runs on a
+# fixed mesh. (The earlier --steps 6 --eta-bar 12 took 50 s a run, 42 s of it in a rejected
+# adaptation of step 4; this one takes 9 s.)
 function(meld_restart_test name program kill args)
   add_test(NAME "cli: ${name}"
            COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:${program}> "-DARGS=${args}" -DKILL=${kill}
@@ -126,7 +132,7 @@ function(meld_restart_test name program kill args)
   set_tests_properties("cli: ${name}" PROPERTIES LABELS cli ENVIRONMENT "OMP_NUM_THREADS=1")
 endfunction()
 meld_restart_test("plate killed after steps 1 and 3 of an adaptive run, restarted: same files" plate_with_hole 1,3
-                  "--steps|6|--eta-bar|12|--max-nodes|600")
+                  "--steps|5|--eta-bar|10|--max-nodes|600")
 meld_restart_test("footing killed after step 2, restarted: same files" footing_vertical_cut 2
                   "--steps|4|--no-adapt")
 # Restarts that cannot start: one line, exit status 1.

@@ -17,7 +17,9 @@ function(run)
   endif()
 endfunction()
 
-set(args -G ${GENERATOR} -DCMAKE_CXX_COMPILER=${CXX} -DCMAKE_BUILD_TYPE=Release
+# No build type (no optimisation flags): what is tested is the package and its components, and the
+# programs solve 2 x 2 systems, so the optimiser would only add to the build time of these tests.
+set(args -G ${GENERATOR} -DCMAKE_CXX_COMPILER=${CXX} -DCMAKE_BUILD_TYPE=
     "-DMELD_CONSUMER_FIND=${FIND}" "-DMELD_CONSUMER_EXPECT=${EXPECT}")
 if(HIDE)
   string(REPLACE " " "\\;" hide "${HIDE}")
