@@ -12,6 +12,9 @@ foreach(target IN LISTS meld_fuzz_targets)
   add_executable(meld_fuzz_replay_${target} fuzz_${target}.cpp replay.cpp)
   target_link_libraries(meld_fuzz_replay_${target} PRIVATE meld_dev)
   target_compile_definitions(meld_fuzz_replay_${target} PRIVATE MELD_ENABLE_ASSERTS=1)
+  # The replay feeds a few dozen small files: in Release no optimisation (the optimiser would only
+  # add compile time; the sanitize preset keeps its own flags).
+  target_compile_options(meld_fuzz_replay_${target} PRIVATE $<$<CONFIG:Release>:-O0>)
   add_test(NAME "fuzz: replay ${target}"
            COMMAND meld_fuzz_replay_${target} ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${target})
   set_tests_properties("fuzz: replay ${target}" PROPERTIES LABELS fuzz)

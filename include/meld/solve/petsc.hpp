@@ -1,8 +1,8 @@
 #pragma once
 /// @file
 /// meld::Petsc, the linear-solver policy on PETSc (KSP): MUMPS LU or LDL^T by default, GMRES with
-/// GAMG (rigid-body near-null space) or hypre BoomerAMG for the largest models; and
-/// meld::PetscSession, which initialises and finalises PETSc for an application.
+/// GAMG (rigid-body near-null space) or hypre BoomerAMG for the largest models (and, from
+/// solve/petsc_session.hpp, meld::PetscSession, which initialises and finalises PETSc).
 /// Optional: declared where MELD_HAVE_PETSC is defined, which the CMake target meld::petsc does
 /// (`find_package(meld COMPONENTS petsc)`) along with PETSc's and MPI's include paths and libraries;
 /// elsewhere this header is empty, so it may be included unconditionally.
@@ -17,7 +17,9 @@
 #include <meld/core/concepts.hpp>
 #include <meld/core/dof_layout.hpp>
 #include <meld/core/error.hpp>
+#include <meld/solve/detail/petsc_options.hpp>
 #include <meld/solve/direct_solver.hpp>
+#include <meld/solve/petsc_session.hpp>
 
 #include <petscksp.h>
 #include <unistd.h>
@@ -35,58 +37,6 @@
 #include <vector>
 
 namespace meld {
-
-/// Whether PETSc is initialised and not yet finalised (meld::Petsc can work).
-inline bool petsc_running() noexcept {
-  PetscBool up = PETSC_FALSE, down = PETSC_FALSE;
-  PetscInitialized(&up);
-  PetscFinalized(&down);
-  return up && !down;
-}
-
-/// PETSc (and MPI) for the lifetime of the object: PetscInitialize in the constructor,
-/// PetscFinalize in the destructor, both only when PETSc was not initialised before (a session
-/// inside an application that initialised PETSc itself does nothing). PETSc reads its options
-/// database from the arguments given here (`-ksp_type gmres`, `-meld_pc_type gamg`, ...).
-/// Raises meld::Error when PETSc cannot be initialised.
-class PetscSession {
- public:
-  /// No command-line options.
-  PetscSession() : PetscSession(std::vector<std::string>{}) {}
-  /// The PETSc options, one word per element: `{"-ksp_type", "gmres", "-ksp_monitor"}`.
-  explicit PetscSession(std::vector<std::string> options) : words_(std::move(options)) {
-    words_.insert(words_.begin(), "meld");
-    start();
-  }
-  /// The program's command line, as PetscInitialize reads it (every word that PETSc knows is an
-  /// option; the others are ignored).
-  PetscSession(int argc, char** argv) : words_(argv, argv + argc) { start(); }
-  PetscSession(const PetscSession&) = delete;
-  PetscSession& operator=(const PetscSession&) = delete;
-  ~PetscSession() {
-    if (owner_) PetscFinalize();
-  }
-
-  /// Whether this session initialised PETSc (and finalises it).
-  bool owner() const { return owner_; }
-
- private:
-  void start() {
-    PetscBool up = PETSC_FALSE;
-    PetscInitialized(&up);
-    if (up) return;
-    for (auto& w : words_) argv_.push_back(w.data());
-    argv_.push_back(nullptr);
-    int argc = static_cast<int>(words_.size());
-    char** argv = argv_.data();
-    if (PetscInitialize(&argc, &argv, nullptr, nullptr) != 0) raise("PETSc could not be initialised");
-    owner_ = true;
-  }
-
-  std::vector<std::string> words_;
-  std::vector<char*> argv_;  // kept alive: PETSc keeps the arguments it was given
-  bool owner_ = false;
-};
 
 /// Parameters of meld::Petsc.
 ///
@@ -356,108 +306,7 @@ class Petsc {
     Petsc& self;
   };
 
-  /// The options of one list, under a prefix, in the global database for a scope; the values they
-  /// replace are restored (or cleared) at its end. With `keep_set`, an option already given under
-  /// the prefix is left alone: a default, not an override. With `copies`, the list is of plain
-  /// options copied under the prefix, and a plain option whose copy was read is marked as used
-  /// (for -options_left).
-  class ScopedOptions {
-   public:
-    ScopedOptions(const std::string& text, const std::string& prefix, bool keep_set, bool copies = false) {
-      std::string kept;
-      const auto words = split(text);
-      for (std::size_t i = 0; i < words.size(); ++i) {
-        if (!is_option(words[i])) continue;
-        const bool has_value = i + 1 < words.size() && !is_option(words[i + 1]);
-        const std::string full = "-" + prefix + words[i].substr(1);
-        if (keep_set && is_set(full)) continue;
-        saved_.push_back(save(full));
-        if (copies) saved_.back().source = words[i];
-        kept += " " + words[i] + (has_value ? " " + words[i + 1] : "");
-      }
-      if (kept.empty()) return;
-      if (!prefix.empty()) PetscOptionsPrefixPush(nullptr, prefix.c_str());
-      code_ = PetscOptionsInsertString(nullptr, kept.c_str());
-      if (!prefix.empty()) PetscOptionsPrefixPop(nullptr);
-    }
-    ~ScopedOptions() {
-      for (const auto& s : saved_) {
-        // PetscOptionsUsed takes the name without its dash.
-        PetscBool used = PETSC_FALSE;
-        if (!s.source.empty() && PetscOptionsUsed(nullptr, s.name.c_str() + 1, &used) == 0 && used)
-          is_set(s.source);
-        if (s.set)
-          PetscOptionsSetValue(nullptr, s.name.c_str(), s.value.empty() ? nullptr : s.value.c_str());
-        else
-          PetscOptionsClearValue(nullptr, s.name.c_str());
-      }
-    }
-    ScopedOptions(const ScopedOptions&) = delete;
-    ScopedOptions& operator=(const ScopedOptions&) = delete;
-    PetscErrorCode code() const { return code_; }
-
-    /// The plain options of the database that a solver reads (-ksp_*, -pc_*, -mg_*, -mat_mumps_*),
-    /// as one string; "" when `prefix` is empty (they are the solver's own then).
-    static std::string plain_solver_options(const std::string& prefix) {
-      if (prefix.empty()) return "";
-      char* all = nullptr;
-      if (PetscOptionsGetAll(nullptr, &all) != 0 || !all) return "";
-      const auto words = split(all);
-      PetscFree(all);
-      std::string out;
-      bool take = false;  // the current option is taken (and so its value)
-      for (const auto& w : words) {
-        if (is_option(w)) {
-          take = false;
-          for (const char* family : {"-ksp_", "-pc_", "-mg_", "-mat_mumps_"})
-            take = take || w.rfind(family, 0) == 0;
-        }
-        if (take) out += " " + w;
-      }
-      return out;
-    }
-
-   private:
-    struct Saved {
-      std::string name, value;
-      bool set = false;
-      std::string source;  // the plain option this one copies
-    };
-    static std::vector<std::string> split(const std::string& text) {
-      std::vector<std::string> w;
-      std::string cur;
-      for (const char c : text) {
-        if (std::isspace(static_cast<unsigned char>(c))) {
-          if (!cur.empty()) w.push_back(std::move(cur));
-          cur.clear();
-        } else {
-          cur += c;
-        }
-      }
-      if (!cur.empty()) w.push_back(std::move(cur));
-      return w;
-    }
-    // "-name" (a letter after the dash): an option; "-1e-3": a value.
-    static bool is_option(const std::string& w) {
-      return w.size() > 1 && w[0] == '-' && std::isalpha(static_cast<unsigned char>(w[1]));
-    }
-    static bool is_set(const std::string& name) {
-      PetscBool set = PETSC_FALSE;
-      PetscOptionsHasName(nullptr, nullptr, name.c_str(), &set);
-      return set;
-    }
-    static Saved save(const std::string& name) {
-      Saved s{name, {}, false, {}};
-      char buf[PETSC_MAX_PATH_LEN] = {};
-      PetscBool set = PETSC_FALSE;
-      PetscOptionsGetString(nullptr, nullptr, name.c_str(), buf, sizeof buf, &set);
-      s.set = set;
-      s.value = buf;
-      return s;
-    }
-    std::vector<Saved> saved_;
-    PetscErrorCode code_ = 0;
-  };
+  using ScopedOptions = detail::PetscScopedOptions;
 
   static bool petsc_running() { return meld::petsc_running(); }
   SolverStatus not_initialised() {
