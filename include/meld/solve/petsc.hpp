@@ -658,7 +658,12 @@ class Petsc {
     MatFactorInfoInitialize(&info);
     const MatFactorType type = p_.symmetric ? MAT_FACTOR_CHOLESKY : MAT_FACTOR_LU;
     PetscInt mb = -1, infog1 = 0;
-    bool ok = call(MatGetFactor(A_, MATSOLVERMUMPS, type, &F), "MatGetFactor");
+    // The factor reads the MUMPS options the real one will (-meld_mat_mumps_icntl_7 and the like,
+    // plain and Params::options too): the estimate is of the factorisation that would be made.
+    const Options scope(*this);
+    bool ok = call(scope.code(), "PetscOptionsInsertString") &&
+              call(MatGetFactor(A_, MATSOLVERMUMPS, type, &F), "MatGetFactor") &&
+              call(MatSetOptionsPrefix(F, p_.prefix.c_str()), "MatSetOptionsPrefix");
     if (ok) {
       const PetscErrorCode code = p_.symmetric ? MatCholeskyFactorSymbolic(F, A_, nullptr, &info)
                                                : MatLUFactorSymbolic(F, A_, nullptr, nullptr, &info);
