@@ -30,7 +30,15 @@ function(meld_add_test_folder folder)
   target_include_directories(${target} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_compile_definitions(${target} PRIVATE MELD_ENABLE_ASSERTS=1)
   doctest_discover_tests(${target} TEST_PREFIX "${folder}: " PROPERTIES LABELS ${folder})
+  # A folder whose test files share no file-scope names compiles as one translation unit, so each
+  # HybridSolver bundle its files share is instantiated once: hybrid/ takes 196 s instead of
+  # 177 + 164 s (GCC 12, -O2). The other folders' files reuse helper names (rng, s, u, ...).
+  if(folder IN_LIST meld_unity_test_folders)
+    set_target_properties(${target} PROPERTIES UNITY_BUILD ON)
+  endif()
 endfunction()
+
+set(meld_unity_test_folders hybrid)
 
 foreach(folder core geometry approx mesh fe material assemble solve efg adapt parallel hybrid io)
   meld_add_test_folder(${folder})
