@@ -208,11 +208,16 @@ class Petsc {
     if (any_process(!ksp_ || !key_.same(K))) {
       if (const auto st = build(K); st != SolverStatus::ok) return st;
     }
-    if (method_ == Method::automatic)
+    bool filled = false;
+    if (method_ == Method::automatic) {
       if (const auto st = settle_automatic(K); st != SolverStatus::ok) return st;
-    fill_values(K);
-    if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO"))
-      return agreed(error_status());
+      filled = method_ == Method::mumps;  // the trial analysis left K's values in the matrix
+    }
+    if (!filled) {
+      fill_values(K);
+      if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO"))
+        return agreed(error_status());
+    }
     const bool krylov = krylov_method();
     const bool reuse = krylov && p_.reuse && !rebuild_ && setups_ > 0;
     if (!call(PCSetReusePreconditioner(pc_, reuse ? PETSC_TRUE : PETSC_FALSE), "PCSetReusePreconditioner"))
@@ -646,9 +651,9 @@ class Petsc {
   /// Method::automatic on a new system (set up for MUMPS, as an undecided automatic is): MUMPS's
   /// analysis of `K` on a factor of its own gives the estimate of its factorisation's memory
   /// (INFOG(16), MB, the largest of the processes; the same on every process); within the budget
-  /// the system stays MUMPS's (PCSetUp analyses again: one more analysis per pattern, about a fifth
-  /// of a factorisation), beyond it, or when the analysis itself runs out of memory, the system is
-  /// built again for GAMG on all DOFs.
+  /// the system stays MUMPS's (PCSetUp analyses again: one more analysis per pattern, about 5 % of
+  /// a factorisation at 2 x 10^5 equations), beyond it, or when the analysis itself runs out of memory, the
+  /// system is built again for GAMG on all DOFs.
   SolverStatus settle_automatic(const Eigen::SparseMatrix<double>& K) {
     fill_values(K);
     if (!call(MatSetValuesCOO(A_, values_.data(), INSERT_VALUES), "MatSetValuesCOO"))
@@ -671,7 +676,7 @@ class Petsc {
       if (code == 0 && infog1 >= 0)
         ok = call(MatMumpsGetInfog(F, 16, &mb), "MatMumpsGetInfog");
       else if (code != 0 && infog1 == 0)
-        ok = call(code, "MatLUFactorSymbolic");  // not MUMPS's failure: an error of its own
+        ok = call(code, p_.symmetric ? "MatCholeskyFactorSymbolic" : "MatLUFactorSymbolic");  // not MUMPS's
     }
     MatDestroy(&F);
     if (const auto st = agreed(ok ? SolverStatus::ok : error_status()); st != SolverStatus::ok) return st;
