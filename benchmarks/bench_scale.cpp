@@ -9,7 +9,9 @@
 // umfpack_2 (the same with two BLAS threads), umfpack_amd (the same with AMD only), umfpack_legacy (the
 // policy before issue 14: Eigen's UmfPackLU on the 32-bit interface with UMFPACK's default ordering, AMD), lu
 // (Eigen's SparseLU, 10.6k only), mumps and gamg (meld::Petsc: MUMPS LU; GMRES + GAMG on all DOFs with a new
-// hierarchy each time and the forcing term's first tolerance, 1e-4). Counters: equations, nnz, flops
+// hierarchy each time and the forcing term's first tolerance, 1e-4), cholmod_gmres and
+// cholmod_gmres_1e-4 (meld::CholmodGmres: GMRES on the Cholesky factorisation of the symmetric part,
+// a new factorisation every time, to 1e-10 and to 1e-4). Counters: equations, nnz, flops
 // (UMFPACK's estimate), peak_MB (UMFPACK's peak memory of the factorisation), rel_residual. Large cases take
 // minutes to set up; filter them:
 //   meld_bench_scale --benchmark_filter='/41'
@@ -81,6 +83,18 @@ struct UmfpackAmd : meld::Umfpack {
 };
 struct UmfpackTwoThreads : meld::Umfpack {
   UmfpackTwoThreads() : meld::Umfpack({.blas_threads = 2}) {}
+};
+#endif
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+/// meld::CholmodGmres solving to 1e-10 every time (no forcing), as accurate as a direct solve
+/// needs to be for Newton's last iterations, with a new factorisation every time (no reuse: the
+/// matrices here differ by a factor only, which would leave the Krylov iterations unchanged).
+struct CholmodGmresTight : meld::CholmodGmres {
+  CholmodGmresTight() : meld::CholmodGmres({.forcing = false, .reuse_iterations = 0}) {}
+};
+/// The same to 1e-4, the forcing term's first tolerance.
+struct CholmodGmresLoose : meld::CholmodGmres {
+  CholmodGmresLoose() : meld::CholmodGmres({.rtol = 1e-4, .forcing = false, .reuse_iterations = 0}) {}
 };
 #endif
 
@@ -159,6 +173,12 @@ void BM_Scale(benchmark::State& st, meld::PlateWithHoleDivisions d, Phase phase)
     }
   }
 #endif
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+  if constexpr (std::is_base_of_v<meld::CholmodGmres, Solver>) {
+    st.counters["gmres_its"] = s.last_iterations();
+    st.counters["lu"] = s.lu() ? 1.0 : 0.0;
+  }
+#endif
 }
 
 template <class Solver>
@@ -181,6 +201,10 @@ void register_solver(const std::string& label, meld::PlateWithHoleDivisions d, c
     register_solver<UmfpackTwoThreads>("umfpack_2", d, size);
     register_solver<UmfpackAmd>("umfpack_amd", d, size);
     register_solver<UmfpackLegacy>("umfpack_legacy", d, size);
+#endif
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+    register_solver<CholmodGmresTight>("cholmod_gmres", d, size);
+    register_solver<CholmodGmresLoose>("cholmod_gmres_1e-4", d, size);
 #endif
 #if defined(MELD_HAVE_PETSC)
     register_solver<PetscMumps>("mumps", d, size);

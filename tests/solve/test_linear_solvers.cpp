@@ -433,3 +433,206 @@ TEST_CASE("a linear solver out of memory stops the load step with an error, not 
 }
 
 #endif  // MELD_HAVE_UMFPACK
+
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+
+namespace {
+
+// The F-bar plate's tangent after two load steps (plastic at the hole): unsymmetric, with a
+// positive definite symmetric part.
+Eigen::SparseMatrix<double> fbar_plate_tangent() {
+  meld_test::FeModel<3, meld::J2FiniteStrain, meld::Umfpack> plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = plate.build(plate_conditions(plate.mesh),
+                             meld::J2FiniteStrain({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3}));
+  REQUIRE(solver.advance(1.0 / 15, 1).last.converged);
+  const auto rep = solver.advance(2.0 / 15, 2);
+  REQUIRE(rep.last.converged);
+  REQUIRE(rep.last.plastic_points.back() > 0);
+  return solver.assembler().matrix();
+}
+
+// analyze, factorize and solve with `s` itself (solve_with works on a copy).
+Eigen::VectorXd solve_in(meld::CholmodGmres& s, const Eigen::SparseMatrix<double>& K,
+                         const Eigen::VectorXd& b) {
+  Eigen::VectorXd x;
+  REQUIRE(s.analyze(K) == meld::SolverStatus::ok);
+  REQUIRE(s.factorize(K) == meld::SolverStatus::ok);
+  REQUIRE(s.solve(b, x) == meld::SolverStatus::ok);
+  return x;
+}
+
+double asymmetry(const Eigen::SparseMatrix<double>& K) {
+  const Eigen::SparseMatrix<double> Kt = K.transpose();
+  return (K - Kt).norm() / K.norm();
+}
+
+}  // namespace
+
+TEST_CASE("CholmodGmres: GMRES on the symmetric part's Cholesky solves the unsymmetric F-bar tangent") {
+  const Eigen::SparseMatrix<double> K = fbar_plate_tangent();
+  const double skew = asymmetry(K);
+  MESSAGE("|K - K^T| / |K| = " << skew);
+  REQUIRE(skew > 1e-3);  // unsymmetric: one Cholesky solve alone would not do
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(K.rows(), -1.0, 2.0);
+  const Eigen::VectorXd x = solve_with<meld::SparseLU>(K, b);
+
+  SUBCASE("to rtol without forcing: the direct solution, in a few iterations, without the LU") {
+    meld::CholmodGmres s({.forcing = false});
+    const Eigen::VectorXd y = solve_in(s, K, b);
+    MESSAGE("GMRES iterations " << s.last_iterations() << ", relative residual " << s.last_residual());
+    CHECK((y - x).norm() <= 1e-8 * x.norm());
+    CHECK((K * y - b).norm() <= 1e-10 * b.norm());
+    CHECK(s.last_residual() <= 1e-10);
+    CHECK_FALSE(s.lu());
+    CHECK(s.last_iterations() >= 2);
+    CHECK(s.last_iterations() <= 15);
+    CHECK(s.cholesky_factorizations() == 1);
+    CHECK(s.lu_factorizations() == 0);
+    CHECK(s.last_reason().empty());
+  }
+  SUBCASE("a symmetric matrix is its own symmetric part: one iteration") {
+    const Eigen::SparseMatrix<double> L = K.triangularView<Eigen::Lower>();
+    const Eigen::SparseMatrix<double> Lt = K.triangularView<Eigen::StrictlyLower>().transpose();
+    const Eigen::SparseMatrix<double> mirrored = L + Lt;
+    meld::CholmodGmres s({.forcing = false});
+    const Eigen::VectorXd y = solve_in(s, mirrored, b);
+    CHECK((mirrored * y - b).norm() <= 1e-10 * b.norm());
+    CHECK(s.last_iterations() == 1);
+  }
+  SUBCASE("the forcing term: the first solve to rtol_max, then tighter as |b| falls quadratically") {
+    meld::CholmodGmres s;
+    Eigen::VectorXd y;
+    REQUIRE(s.analyze(K) == meld::SolverStatus::ok);
+    REQUIRE(s.factorize(K) == meld::SolverStatus::ok);
+    REQUIRE(s.solve(b, y) == meld::SolverStatus::ok);
+    CHECK(s.last_rtol() == doctest::Approx(1e-4));
+    CHECK(s.last_residual() <= 1e-4);
+    CHECK((K * y - b).norm() <= 1e-4 * b.norm());
+    const int loose = s.last_iterations();
+    const Eigen::VectorXd b2 = 1e-3 * b;  // |b| / |b_prev| = 1e-3: 0.9e-6
+    REQUIRE(s.solve(b2, y) == meld::SolverStatus::ok);
+    CHECK(s.last_rtol() == doctest::Approx(0.9e-6));
+    CHECK((K * y - b2).norm() <= 0.9e-6 * b2.norm());
+    const Eigen::VectorXd b3 = 1e-9 * b;  // clamped to rtol
+    REQUIRE(s.solve(b3, y) == meld::SolverStatus::ok);
+    CHECK(s.last_rtol() == doctest::Approx(1e-10));
+    CHECK((K * y - b3).norm() <= 1e-10 * b3.norm());
+    CHECK(s.last_iterations() > loose);
+  }
+  // The solver keys its analysis on the matrix's storage, as the assembler's matrix keeps it: the
+  // matrices below are written into one matrix W in place.
+  Eigen::SparseMatrix<double> W = K;
+  const auto assign = [&W](const Eigen::SparseMatrix<double>& M) {
+    REQUIRE(M.nonZeros() == W.nonZeros());
+    std::copy(M.valuePtr(), M.valuePtr() + M.nonZeros(), W.valuePtr());
+  };
+  SUBCASE("a kept factorisation serves a nearby matrix, and is renewed when it stops serving") {
+    meld::CholmodGmres s({.forcing = false, .reuse_iterations = 12});
+    Eigen::VectorXd y;
+    solve_in(s, W, b);
+    const int first = s.last_iterations();
+    Eigen::SparseMatrix<double> K2 = K;
+    for (Eigen::Index k = 0; k < K2.nonZeros(); ++k) K2.valuePtr()[k] *= 1.0 + 0.02 * std::sin(double(k));
+    const Eigen::VectorXd x2 = solve_with<meld::SparseLU>(K2, b);
+    assign(K2);
+    REQUIRE(s.factorize(W) == meld::SolverStatus::ok);
+    CHECK(s.cholesky_factorizations() == 1);  // kept
+    REQUIRE(s.solve(b, y) == meld::SolverStatus::ok);
+    CHECK((y - x2).norm() <= 1e-8 * x2.norm());  // the new matrix's solution
+    MESSAGE("kept factorisation on K (1 + 2 %): " << s.last_iterations() << " iterations, against " << first);
+    CHECK(s.last_iterations() > first);
+    // A matrix far from the kept one (D K D, D a diagonal from 1 to 10, whose symmetric part is
+    // positive definite too): GMRES with the old factorisation fails within max_iterations, the
+    // current matrix is factorised and solved.
+    meld::CholmodGmres t({.forcing = false, .max_iterations = 8, .reuse_iterations = 12});
+    assign(K);
+    solve_in(t, W, b);
+    const Eigen::VectorXd d = Eigen::VectorXd::LinSpaced(K.rows(), 0.0, 1.0).unaryExpr([](double v) {
+      return 1.0 + 9.0 * std::abs(std::sin(37.0 * v));
+    });
+    const Eigen::SparseMatrix<double> K3 = d.asDiagonal() * K * d.asDiagonal();
+    const Eigen::VectorXd x3 = solve_with<meld::SparseLU>(K3, b);
+    assign(K3);
+    REQUIRE(t.factorize(W) == meld::SolverStatus::ok);
+    CHECK(t.cholesky_factorizations() == 1);  // kept, until the solve shows it does not serve
+    REQUIRE(t.solve(b, y) == meld::SolverStatus::ok);
+    CHECK((y - x3).norm() <= 1e-8 * x3.norm());
+    CHECK(t.cholesky_factorizations() == 2);
+    CHECK_FALSE(t.lu());
+  }
+  SUBCASE("a symmetric part that is not positive definite goes to the LU, for lu_hold factorisations") {
+    Eigen::SparseMatrix<double> I(K.rows(), K.cols());
+    I.setIdentity();
+    const Eigen::SparseMatrix<double> Ks = K - 0.2 * K.diagonal().minCoeff() * I;
+    const Eigen::VectorXd xs = solve_with<meld::SparseLU>(Ks, b);
+    meld::CholmodGmres s({.lu_hold = 2});
+    assign(Ks);
+    const Eigen::VectorXd y = solve_in(s, W, b);
+    CHECK(s.lu());
+    CHECK(s.last_reason().find("not positive definite") != std::string::npos);
+    CHECK((y - xs).norm() <= 1e-9 * xs.norm());
+    CHECK(s.lu_factorizations() == 1);
+    CHECK(s.cholesky_factorizations() == 0);
+    // The next two factorisations go to the LU without trying Cholesky, even on K, whose symmetric
+    // part is positive definite; the third tries Cholesky again.
+    assign(K);
+    Eigen::VectorXd z;
+    for (int k = 0; k < 2; ++k) {
+      REQUIRE(s.factorize(W) == meld::SolverStatus::ok);
+      CHECK(s.lu());
+    }
+    CHECK(s.lu_factorizations() == 3);
+    CHECK(s.cholesky_factorizations() == 0);
+    REQUIRE(s.factorize(W) == meld::SolverStatus::ok);
+    CHECK_FALSE(s.lu());
+    CHECK(s.cholesky_factorizations() == 1);
+    REQUIRE(s.solve(b, z) == meld::SolverStatus::ok);
+    CHECK((K * z - b).norm() <= 1e-4 * b.norm());
+  }
+  SUBCASE("GMRES that does not converge in max_iterations is redone by the LU, and says so") {
+    meld::CholmodGmres s({.forcing = false, .max_iterations = 1});
+    const Eigen::VectorXd y = solve_in(s, K, b);
+    CHECK(s.lu());
+    CHECK(s.last_reason().find("GMRES") != std::string::npos);
+    CHECK((y - x).norm() <= 1e-9 * x.norm());
+    CHECK(s.lu_factorizations() == 1);
+  }
+  SUBCASE("a copy has the same Params and no factorisation; wrong sizes are invalid") {
+    meld::CholmodGmres s({.rtol = 1e-9, .max_iterations = 7});
+    solve_in(s, K, b);
+    meld::CholmodGmres c(s);
+    CHECK(c.params().max_iterations == 7);
+    Eigen::VectorXd y;
+    CHECK(c.solve(b, y) == meld::SolverStatus::invalid);
+    CHECK(s.solve(Eigen::VectorXd::Ones(3), y) == meld::SolverStatus::invalid);
+    c = s;
+    CHECK(c.solve(b, y) == meld::SolverStatus::invalid);
+    REQUIRE(c.factorize(K) == meld::SolverStatus::ok);
+    REQUIRE(c.solve(b, y) == meld::SolverStatus::ok);
+    const Eigen::VectorXd zero = Eigen::VectorXd::Zero(K.rows());
+    REQUIRE(c.solve(zero, y) == meld::SolverStatus::ok);
+    CHECK(y.norm() == 0.0);
+  }
+}
+
+TEST_CASE("CholmodGmres: a Newton run of the F-bar plate gives UMFPACK's reactions and iterations") {
+  const meld::J2FiniteStrain mat({.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3});
+  meld_test::FeModel<3, meld::J2FiniteStrain, meld::Umfpack> a(meld::plate_with_hole_mesh(0), true);
+  meld_test::FeModel<3, meld::J2FiniteStrain, meld::CholmodGmres> c(meld::plate_with_hole_mesh(0), true);
+  auto& sa = a.build(plate_conditions(a.mesh), mat);
+  auto& sc = c.build(plate_conditions(c.mesh), mat);
+  for (int step = 1; step <= 4; ++step) {
+    const auto ra = sa.advance(step / 15.0, step);
+    const auto rc = sc.advance(step / 15.0, step);
+    REQUIRE(ra.last.converged);
+    REQUIRE(rc.last.converged);
+    const double fa = sa.reaction(a.mesh.node_set("load"))[1];
+    const double fc = sc.reaction(c.mesh.node_set("load"))[1];
+    MESSAGE("step " << step << ": reaction " << fa << " / " << fc << ", Newton " << ra.last.iterations
+                    << " / " << rc.last.iterations);
+    CHECK(std::abs(fc - fa) <= 1e-8 * std::abs(fa));
+    CHECK(rc.last.iterations <= ra.last.iterations + 1);
+  }
+}
+
+#endif  // MELD_HAVE_CHOLMOD && MELD_HAVE_UMFPACK

@@ -68,6 +68,11 @@ TEST_CASE("the solver names of this build: Eigen's three always, SuiteSparse's w
 #else
   CHECK_FALSE(listed("umfpack"));
 #endif
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+  CHECK(listed("cholmod_gmres"));
+#else
+  CHECK_FALSE(listed("cholmod_gmres"));
+#endif
   for (std::size_t i = 0; i < meld::linear_solver_names.size(); ++i) {
     CHECK(meld::has_linear_solver(meld::linear_solver_names[i]));
     for (std::size_t j = 0; j < i; ++j) CHECK(meld::linear_solver_names[i] != meld::linear_solver_names[j]);
@@ -82,7 +87,9 @@ TEST_CASE(
     "auto: an LU-type solver for an unsymmetric system, the fastest Cholesky-type for a symmetric one") {
   const std::string_view unsym = meld::auto_linear_solver({.unsymmetric = true});
   const std::string_view sym = meld::auto_linear_solver({.unsymmetric = false});
-#if defined(MELD_HAVE_UMFPACK)
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+  CHECK(unsym == "cholmod_gmres");
+#elif defined(MELD_HAVE_UMFPACK)
   CHECK(unsym == "umfpack");
 #else
   CHECK(unsym == "lu");
@@ -143,12 +150,24 @@ TEST_CASE("resolve_linear_solver passes a suitable name through and refuses the 
       // What it offers instead: auto and the LU-type solvers only.
       const auto offer = what.find("choose one of");
       REQUIRE(offer != std::string::npos);
-      const std::string tail = what.substr(offer);
-      CHECK(contains(tail, "auto"));
-      CHECK(contains(tail, "lu"));
-      CHECK_FALSE(contains(tail, "ldlt"));
-      CHECK_FALSE(contains(tail, "cg"));
-      CHECK_FALSE(contains(tail, "cholmod"));
+      // The names offered, one by one ("cholmod" is not offered, "cholmod_gmres" may be).
+      std::vector<std::string> offered;
+      std::string tail = what.substr(offer + std::string_view("choose one of ").size());
+      for (std::size_t at = 0; at <= tail.size();) {
+        const std::size_t end = std::min(tail.find(", ", at), tail.size());
+        offered.push_back(tail.substr(at, end - at));
+        at = end + 2;
+      }
+      const auto is_offered = [&](const std::string& n) {
+        return std::find(offered.begin(), offered.end(), n) != offered.end();
+      };
+      CHECK(is_offered("auto"));
+      CHECK(is_offered("lu"));
+      CHECK_FALSE(is_offered("ldlt"));
+      CHECK_FALSE(is_offered("cg"));
+      CHECK_FALSE(is_offered("cholmod"));
+      for (const auto& n : offered)
+        if (n != "auto") CHECK(meld::has_linear_solver(n));
     }
     CHECK(std::find(refused.begin(), refused.end(), "ldlt") != refused.end());
     CHECK(std::find(refused.begin(), refused.end(), "cg") != refused.end());

@@ -36,17 +36,27 @@ struct PatternKey {
 /// The OpenMP thread count for a scope, restored at its end: the SuiteSparse policies run their
 /// BLAS calls single-threaded (OpenBLAS's OpenMP variant follows the OpenMP thread count; their
 /// frontal and supernodal blocks are too small for threaded BLAS to pay, docs/benchmarks.md).
+///
+/// One thread also makes every OpenMP region inside the scope inactive (max-active-levels 0):
+/// CHOLMOD's supernodal factorisation asks for 4 threads by its own `num_threads` clause, which
+/// the thread count does not limit; on the 2-core machine with another job running, those threads
+/// waited on each other for a third of the factorisation's wall time.
 struct BlasThreads {
 #if defined(MELD_HAVE_OPENMP)
-  int saved = 0;
+  int saved = 0, saved_levels = -1;
   explicit BlasThreads(int n) {
     if (n > 0 && !omp_in_parallel()) {
       saved = omp_get_max_threads();
       omp_set_num_threads(n);
+      if (n == 1) {
+        saved_levels = omp_get_max_active_levels();
+        omp_set_max_active_levels(0);
+      }
     }
   }
   ~BlasThreads() {
     if (saved > 0) omp_set_num_threads(saved);
+    if (saved_levels >= 0) omp_set_max_active_levels(saved_levels);
   }
 #else
   explicit BlasThreads(int) {}

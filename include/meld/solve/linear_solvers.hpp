@@ -18,6 +18,9 @@
 #if defined(MELD_HAVE_UMFPACK)
 #include <meld/solve/umfpack.hpp>
 #endif
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+#include <meld/solve/cholmod_gmres.hpp>
+#endif
 #if defined(MELD_HAVE_PETSC)
 #include <meld/solve/petsc.hpp>
 #endif

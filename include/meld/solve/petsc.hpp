@@ -17,6 +17,7 @@
 #include <meld/core/concepts.hpp>
 #include <meld/core/dof_layout.hpp>
 #include <meld/core/error.hpp>
+#include <meld/solve/detail/forcing.hpp>
 #include <meld/solve/detail/petsc_options.hpp>
 #include <meld/solve/direct_solver.hpp>
 #include <meld/solve/petsc_session.hpp>
@@ -260,7 +261,7 @@ class Petsc {
       st = agreed(krylov_solve(b, x));
       if (st != SolverStatus::ok) reason_ = first + "; with a new preconditioner: " + reason_;
     }
-    if (st == SolverStatus::ok) prev_bnorm_ = bnorm;
+    if (st == SolverStatus::ok) forcing_.accepted(bnorm);
     return st;
   }
 
@@ -347,7 +348,7 @@ class Petsc {
     std::swap(rebuild_, o.rebuild_);
     std::swap(setups_, o.setups_);
     std::swap(iterations_, o.iterations_);
-    std::swap(prev_bnorm_, o.prev_bnorm_);
+    std::swap(forcing_, o.forcing_);
     std::swap(rate0_, o.rate0_);
     std::swap(last_rtol_, o.last_rtol_);
     std::swap(fixed_rtol_, o.fixed_rtol_);
@@ -388,7 +389,7 @@ class Petsc {
     key_ = {};
     factored_ = false;
     setups_ = 0;
-    prev_bnorm_ = 0.0;
+    forcing_.reset();
   }
 
   /// Record the PETSc error `code` of `what` (nonzero): false. True for 0.
@@ -845,10 +846,7 @@ class Petsc {
   /// The Eisenstat-Walker tolerance of a solve with right-hand side norm `bnorm`.
   double tolerance(double bnorm) const {
     if (fixed_rtol_ > 0.0) return fixed_rtol_;
-    if (!krylov_method() || !p_.forcing) return p_.rtol;
-    if (!(prev_bnorm_ > 0.0)) return p_.rtol_max;
-    const double ratio = bnorm / prev_bnorm_;
-    return std::clamp(0.9 * ratio * ratio, p_.rtol, std::max(p_.rtol, p_.rtol_max));
+    return forcing_.tolerance(bnorm, p_.rtol, p_.rtol_max, krylov_method() && p_.forcing);
   }
 
   /// One KSPSolve with the current preconditioner; x on the equations.
@@ -933,8 +931,8 @@ class Petsc {
   bool rebuild_ = true;  // the next factorize builds the preconditioner
   int setups_ = 0;
   int iterations_ = 0;
-  double prev_bnorm_ = 0.0;  // |b| of the last successful solve (forcing)
-  double rate0_ = 0.0;       // convergence rate of the first solve after the last build
+  detail::ForcingTerm forcing_;  // the tolerance of the next solve
+  double rate0_ = 0.0;           // convergence rate of the first solve after the last build
   double last_rtol_ = 0.0;
   double fixed_rtol_ = 0.0;  // > 0: a -ksp_rtol of the options database, used instead of the forcing
   PetscErrorCode last_code_ = 0;

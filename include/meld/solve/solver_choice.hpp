@@ -62,6 +62,9 @@ using LinearSolverList = decltype(TypeList<SimplicialLDLT, SparseLU, ConjugateGr
 #if defined(MELD_HAVE_UMFPACK)
                                   + TypeList<Umfpack>{}
 #endif
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+                                  + TypeList<CholmodGmres>{}
+#endif
 #if defined(MELD_HAVE_PETSC)
                                   + TypeList<Petsc>{}
 #endif
@@ -89,8 +92,8 @@ decltype(auto) dispatch_linear_solver(std::string_view name, F& f, TypeList<S, R
 }  // namespace detail
 
 /// The names (`S::name`) of the linear solvers compiled into this build: ldlt, lu, cg, then
-/// cholmod, umfpack and petsc where their CMake components are linked (MELD_HAVE_CHOLMOD,
-/// MELD_HAVE_UMFPACK, MELD_HAVE_PETSC).
+/// cholmod, umfpack, cholmod_gmres (both of those) and petsc where their CMake components are
+/// linked (MELD_HAVE_CHOLMOD, MELD_HAVE_UMFPACK, MELD_HAVE_PETSC).
 inline constexpr auto linear_solver_names = detail::names_of(detail::LinearSolverList{});
 
 /// Whether `name` is one of linear_solver_names ("auto" is not).
@@ -102,15 +105,20 @@ constexpr bool has_linear_solver(std::string_view name) noexcept {
 
 /// The solver "auto" stands for: petsc (its automatic method) for a system of at least
 /// auto_petsc_equations where PETSc is in the build and running; otherwise for an unsymmetric
-/// system UMFPACK where present, else SparseLU; for a symmetric one CHOLMOD where present, else
-/// SimplicialLDLT (LDL^T: the tangent past a limit point is indefinite). The SuiteSparse ones are
-/// the faster where they exist: CHOLMOD about 3 times LDL^T on the 3905-node plate, UMFPACK about 3
-/// times SparseLU on the refined EFG zones (docs/benchmarks.md).
+/// system cholmod_gmres where CHOLMOD and UMFPACK are both present, else UMFPACK, else SparseLU;
+/// for a symmetric one CHOLMOD where present, else SimplicialLDLT (LDL^T: the tangent past a limit
+/// point is indefinite). The SuiteSparse ones are the faster where they exist (docs/benchmarks.md):
+/// CHOLMOD about 3 times LDL^T on the 3905-node plate, UMFPACK about 3 times SparseLU on the refined
+/// EFG zones, and GMRES on the Cholesky factorisation of the symmetric part (5 iterations to 1e-10
+/// on the F-bar plate) twice as fast as UMFPACK at 41k and 151k equations.
 inline std::string_view auto_linear_solver(SolverNeeds needs) noexcept {
 #if defined(MELD_HAVE_PETSC)
   if (needs.equations >= auto_petsc_equations && petsc_running()) return "petsc";
 #endif
-  if (needs.unsymmetric) return has_linear_solver("umfpack") ? "umfpack" : "lu";
+  if (needs.unsymmetric) {
+    if (has_linear_solver("cholmod_gmres")) return "cholmod_gmres";
+    return has_linear_solver("umfpack") ? "umfpack" : "lu";
+  }
   return has_linear_solver("cholmod") ? "cholmod" : "ldlt";
 }
 

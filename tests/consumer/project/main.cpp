@@ -48,7 +48,9 @@ int main() {
                 solved ? "solved" : "FAILED");
     ok = ok && solved;
   }
-#if defined(MELD_HAVE_UMFPACK)
+#if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
+  ok = ok && meld::auto_linear_solver({.unsymmetric = true}) == "cholmod_gmres";
+#elif defined(MELD_HAVE_UMFPACK)
   ok = ok && meld::auto_linear_solver({.unsymmetric = true}) == "umfpack";
 #else
   ok = ok && meld::auto_linear_solver({.unsymmetric = true}) == "lu";
