@@ -91,7 +91,7 @@ math(EXPR steps "${n} - 1")
 string(REGEX MATCHALL "(^|\n)step +[0-9]+/" progress "${out}")
 list(LENGTH progress printed)
 # The header, once; over several processes "auto" has taken petsc.
-set(solver "[a-z]+")
+set(solver "[a-z_]+")
 if(RANKS GREATER 1)
   set(solver "petsc")
 endif()

@@ -476,8 +476,8 @@ TEST_CASE("CholmodGmres: GMRES on the symmetric part's Cholesky solves the unsym
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(K.rows(), -1.0, 2.0);
   const Eigen::VectorXd x = solve_with<meld::SparseLU>(K, b);
 
-  SUBCASE("to rtol without forcing: the direct solution, in a few iterations, without the LU") {
-    meld::CholmodGmres s({.forcing = false});
+  SUBCASE("by default to rtol (no forcing): the direct solution, in a few iterations, without the LU") {
+    meld::CholmodGmres s;
     const Eigen::VectorXd y = solve_in(s, K, b);
     MESSAGE("GMRES iterations " << s.last_iterations() << ", relative residual " << s.last_residual());
     CHECK((y - x).norm() <= 1e-8 * x.norm());
@@ -500,7 +500,7 @@ TEST_CASE("CholmodGmres: GMRES on the symmetric part's Cholesky solves the unsym
     CHECK(s.last_iterations() == 1);
   }
   SUBCASE("the forcing term: the first solve to rtol_max, then tighter as |b| falls quadratically") {
-    meld::CholmodGmres s;
+    meld::CholmodGmres s({.forcing = true});
     Eigen::VectorXd y;
     REQUIRE(s.analyze(K) == meld::SolverStatus::ok);
     REQUIRE(s.factorize(K) == meld::SolverStatus::ok);
@@ -541,6 +541,16 @@ TEST_CASE("CholmodGmres: GMRES on the symmetric part's Cholesky solves the unsym
     CHECK((y - x2).norm() <= 1e-8 * x2.norm());  // the new matrix's solution
     MESSAGE("kept factorisation on K (1 + 2 %): " << s.last_iterations() << " iterations, against " << first);
     CHECK(s.last_iterations() > first);
+    // A new load step: the next factorisation is a new one, whatever the last solve needed.
+    s.new_load_step();
+    REQUIRE(s.factorize(W) == meld::SolverStatus::ok);
+    CHECK(s.cholesky_factorizations() == 2);
+    REQUIRE(s.solve(b, y) == meld::SolverStatus::ok);
+    meld::CholmodGmres fresh;
+    const Eigen::VectorXd y2 = solve_in(fresh, K2, b);
+    CHECK(s.last_iterations() == fresh.last_iterations());  // as a new solver on K2
+    CHECK(s.last_iterations() < 15);
+    CHECK((y - y2).norm() == 0.0);
     // A matrix far from the kept one (D K D, D a diagonal from 1 to 10, whose symmetric part is
     // positive definite too): GMRES with the old factorisation fails within max_iterations, the
     // current matrix is factorised and solved.

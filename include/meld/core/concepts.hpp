@@ -2,12 +2,12 @@
 /// @file
 /// The policy contracts of meld, each written once as a C++20 concept: WeightFunction,
 /// ShapeFunctionFamily, ConstitutiveModel, LinearSolver, and the optional hooks
-/// SpatialHistoryTransfer (history transfer) and DofLayoutAware (a linear solver told the DOF
-/// layout), and Collective (the processes that build one distributed discretisation). Each concept lists
-/// every member the library calls on a policy, so a policy that satisfies it compiles everywhere the library
-/// uses it. Small concepts are layered into the big ones (Policy, RadialKernel, ShapeEvaluation,
-/// MaterialHistory, StressUpdate, DeclaresTangentSymmetry). docs/concepts.md says in prose what every member
-/// must do.
+/// SpatialHistoryTransfer (history transfer), DofLayoutAware (a linear solver told the DOF
+/// layout) and LoadStepAware (told that a load step begins), and Collective (the processes that build one
+/// distributed discretisation). Each concept lists every member the library calls on a policy, so a policy
+/// that satisfies it compiles everywhere the library uses it. Small concepts are layered into the big ones
+/// (Policy, RadialKernel, ShapeEvaluation, MaterialHistory, StressUpdate, DeclaresTangentSymmetry).
+/// docs/concepts.md says in prose what every member must do.
 
 #include <meld/core/dof_layout.hpp>
 #include <meld/core/material_response.hpp>
@@ -238,6 +238,17 @@ concept LinearSolver = std::move_constructible<S> && Policy<S> &&
 template <class S>
 concept DofLayoutAware = LinearSolver<S> && requires(S s, const DofLayout& layout) {
   { s.set_dof_layout(layout) } -> std::same_as<void>;
+};
+
+/// The optional load-step hook of a LinearSolver: `s.new_load_step()` says that a load step begins,
+/// so a solver that carries state from one solve to the next (a kept factorisation, a forcing
+/// term) starts it afresh. StaticSolver::advance calls it, when the policy has it, before the
+/// step's first Newton iteration; a run restarted from a step's checkpoint (a new solver) then takes
+/// the same path as the run that went on. meld::CholmodGmres drops its kept factorisation.
+/// docs/concepts.md#loadstepaware.
+template <class S>
+concept LoadStepAware = LinearSolver<S> && requires(S s) {
+  { s.new_load_step() } -> std::same_as<void>;
 };
 
 /// The processes that build one discretisation together (the table builders' `comm`): every

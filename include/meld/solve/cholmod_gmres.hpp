@@ -10,6 +10,7 @@
 #if defined(MELD_HAVE_CHOLMOD) && defined(MELD_HAVE_UMFPACK)
 
 #include <meld/core/concepts.hpp>
+#include <meld/core/error.hpp>
 #include <meld/core/types.hpp>
 #include <meld/solve/cholmod.hpp>
 #include <meld/solve/detail/forcing.hpp>
@@ -36,8 +37,13 @@ struct CholmodGmresParams {
   /// forcing term, and the tolerance itself without `forcing`.
   double rtol = 1e-10;
   double rtol_max = 1e-4;  ///< upper bound of the forcing term (the first solve after an analysis)
-  /// Eisenstat-Walker forcing (detail::ForcingTerm), as meld::Petsc's Krylov methods.
-  bool forcing = true;
+  /// Eisenstat-Walker forcing (detail::ForcingTerm), as meld::Petsc's Krylov methods. Off by
+  /// default: every solve to `rtol`, as a direct solver, so that a load step takes UMFPACK's path.
+  /// With it, the first solves of a step are looser (1e-4); on a softening step of the coupled
+  /// plate (`--steps 3 --efg-region ...`) that made Newton fail where it had converged, and the
+  /// cut-back reached another equilibrium branch (0.7 % in the reaction). GMRES iterations are
+  /// cheap here (5 to 1e-10, 2 to 1e-4), so little is lost.
+  bool forcing = false;
   /// GMRES iterations of one solve (restarted from the true residual when it has drifted from
   /// GMRES's own estimate) before that solve is redone by the LU of K.
   int max_iterations = 60;
@@ -57,7 +63,7 @@ struct CholmodGmresParams {
 /// GMRES on the tangent K, right-preconditioned by the supernodal Cholesky factorisation
 /// (meld::Cholmod, LL^T) of its symmetric part S = (K + K^T) / 2. Where the unsymmetric part is
 /// small against S, as in an F-bar or VCI tangent, the preconditioned operator K S^{-1} is close to
-/// the identity and a few iterations solve to the forcing term's tolerance; a Cholesky
+/// the identity and a few iterations solve to 1e-10 (`rtol`; optionally to a forcing term); a Cholesky
 /// factorisation of S has about half the flops of an LU factorisation of K and runs on BLAS-3
 /// supernodes (docs/benchmarks.md, "Symmetric part and GMRES"). With right preconditioning the
 /// residual GMRES minimises is K's own, so the tolerance is on |b - K x|.
@@ -125,7 +131,7 @@ class CholmodGmres {
       --hold_;
       return factorize_lu();
     }
-    if (chol_factored_ && p_.reuse_iterations > 0 && last_iterations_ > 0 &&
+    if (!fresh_ && chol_factored_ && p_.reuse_iterations > 0 && last_iterations_ > 0 &&
         last_iterations_ <= p_.reuse_iterations) {
       chol_current_ = false;  // kept: K has changed since it was factorised
       on_lu_ = false;
@@ -135,7 +141,7 @@ class CholmodGmres {
     return factorize_cholesky();
   }
 
-  /// `x = K^{-1} b`, to the forcing term's tolerance (or exactly, by the LU).
+  /// `x = K^{-1} b`, to `rtol` or the forcing term's tolerance (or exactly, by the LU).
   SolverStatus solve(const Eigen::VectorXd& b, Eigen::VectorXd& x) {
     if (!factored_ || b.size() != K_.rows()) return SolverStatus::invalid;
     const double bnorm = b.norm();
@@ -165,6 +171,15 @@ class CholmodGmres {
     return st;
   }
 
+  /// A load step begins (the LoadStepAware hook): the next factorisation is a new one, the LU's
+  /// hold ends and the forcing term starts again, so a step's path does not depend on the steps
+  /// before it (a run restarted from a checkpoint, with a new solver, takes the same path).
+  void new_load_step() {
+    fresh_ = true;
+    hold_ = 0;
+    forcing_.reset();
+  }
+
   /// Whether the last factorisation is the LU of K (the fallback).
   bool lu() const { return on_lu_; }
   /// GMRES iterations of the last solve (0 when the LU solved it).
@@ -185,7 +200,7 @@ class CholmodGmres {
   }
 
   void reset_state() {
-    factored_ = chol_factored_ = chol_current_ = on_lu_ = false;
+    factored_ = chol_factored_ = chol_current_ = on_lu_ = fresh_ = false;
     hold_ = 0;
     last_iterations_ = 0;
     last_rtol_ = last_residual_ = 0.0;
@@ -277,6 +292,7 @@ class CholmodGmres {
   }
 
   SolverStatus factorize_cholesky() {
+    fresh_ = false;
     refresh_symmetric_part();
     const auto st = chol_.factorize(S_);
     chol_factored_ = st == SolverStatus::ok;
@@ -391,11 +407,12 @@ class CholmodGmres {
   detail::ForcingTerm forcing_;
   std::string reason_;
   bool factored_ = false, chol_factored_ = false, chol_current_ = false, on_lu_ = false;
+  bool fresh_ = false;  // new_load_step: the next factorisation is a new one
   int hold_ = 0, last_iterations_ = 0, cholesky_count_ = 0, lu_count_ = 0;
   double last_rtol_ = 0.0, last_residual_ = 0.0;
 };
 
-static_assert(LinearSolver<CholmodGmres>);
+static_assert(LinearSolver<CholmodGmres> && LoadStepAware<CholmodGmres>);
 
 }  // namespace meld
 

@@ -310,6 +310,7 @@ class StaticSolver {
   /// cutting the increment back by bisection when Newton fails. Raises meld::Error (naming `step`)
   /// when it still fails after max_cutbacks bisections; the state is then the last converged one.
   StepReport advance(double lambda_target, int step) {
+    if constexpr (LoadStepAware<Solver>) solver_.new_load_step();
     StepReport rep;
     rep.lambda_begin = lambda_;
     rep.lambda_end = lambda_target;
