@@ -110,7 +110,7 @@ constexpr bool has_linear_solver(std::string_view name) noexcept {
 /// point is indefinite). The SuiteSparse ones are the faster where they exist (docs/benchmarks.md):
 /// CHOLMOD about 3 times LDL^T on the 3905-node plate, UMFPACK about 3 times SparseLU on the refined
 /// EFG zones, and GMRES on the Cholesky factorisation of the symmetric part (5 iterations to 1e-10
-/// on the F-bar plate) twice as fast as UMFPACK at 41k and 151k equations.
+/// on the F-bar plate) 1.3-1.9 times as fast as UMFPACK at 41k equations and twice at 151k.
 inline std::string_view auto_linear_solver(SolverNeeds needs) noexcept {
 #if defined(MELD_HAVE_PETSC)
   if (needs.equations >= auto_petsc_equations && petsc_running()) return "petsc";
