@@ -46,14 +46,21 @@ Eigen::SparseMatrix<double> plate_tangent() {
   return solver.assembler().matrix();
 }
 
+// analyze, factorize and solve with `s` itself.
 template <class Solver>
-Eigen::VectorXd solve_with(const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b,
-                           Solver s = Solver{}) {
+Eigen::VectorXd solve_in(Solver& s, const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b) {
   Eigen::VectorXd x;
   REQUIRE(s.analyze(K) == meld::SolverStatus::ok);
   REQUIRE(s.factorize(K) == meld::SolverStatus::ok);
   REQUIRE(s.solve(b, x) == meld::SolverStatus::ok);
   return x;
+}
+
+// The same with a copy of `s` (a new solver by default).
+template <class Solver>
+Eigen::VectorXd solve_with(const Eigen::SparseMatrix<double>& K, const Eigen::VectorXd& b,
+                           Solver s = Solver{}) {
+  return solve_in(s, K, b);
 }
 
 }  // namespace
@@ -449,16 +456,6 @@ Eigen::SparseMatrix<double> fbar_plate_tangent() {
   REQUIRE(rep.last.converged);
   REQUIRE(rep.last.plastic_points.back() > 0);
   return solver.assembler().matrix();
-}
-
-// analyze, factorize and solve with `s` itself (solve_with works on a copy).
-Eigen::VectorXd solve_in(meld::CholmodGmres& s, const Eigen::SparseMatrix<double>& K,
-                         const Eigen::VectorXd& b) {
-  Eigen::VectorXd x;
-  REQUIRE(s.analyze(K) == meld::SolverStatus::ok);
-  REQUIRE(s.factorize(K) == meld::SolverStatus::ok);
-  REQUIRE(s.solve(b, x) == meld::SolverStatus::ok);
-  return x;
 }
 
 double asymmetry(const Eigen::SparseMatrix<double>& K) {

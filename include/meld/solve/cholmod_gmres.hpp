@@ -131,7 +131,7 @@ class CholmodGmres {
       --hold_;
       return factorize_lu();
     }
-    if (!fresh_ && chol_factored_ && p_.reuse_iterations > 0 && last_iterations_ > 0 &&
+    if (keepable_ && p_.reuse_iterations > 0 && last_iterations_ > 0 &&
         last_iterations_ <= p_.reuse_iterations) {
       chol_current_ = false;  // kept: K has changed since it was factorised
       on_lu_ = false;
@@ -175,7 +175,7 @@ class CholmodGmres {
   /// hold ends and the forcing term starts again, so a step's path does not depend on the steps
   /// before it (a run restarted from a checkpoint, with a new solver, takes the same path).
   void new_load_step() {
-    fresh_ = true;
+    keepable_ = false;
     hold_ = 0;
     forcing_.reset();
   }
@@ -200,7 +200,7 @@ class CholmodGmres {
   }
 
   void reset_state() {
-    factored_ = chol_factored_ = chol_current_ = on_lu_ = fresh_ = false;
+    factored_ = keepable_ = chol_current_ = on_lu_ = false;
     hold_ = 0;
     last_iterations_ = 0;
     last_rtol_ = last_residual_ = 0.0;
@@ -292,11 +292,10 @@ class CholmodGmres {
   }
 
   SolverStatus factorize_cholesky() {
-    fresh_ = false;
     refresh_symmetric_part();
     const auto st = chol_.factorize(S_);
-    chol_factored_ = st == SolverStatus::ok;
-    chol_current_ = chol_factored_;
+    keepable_ = st == SolverStatus::ok;
+    chol_current_ = keepable_;
     last_iterations_ = 0;
     if (st == SolverStatus::ok) {
       ++cholesky_count_;
@@ -406,8 +405,10 @@ class CholmodGmres {
   Eigen::MatrixXd V_, Z_;                    // GMRES's bases (preconditioned: Z = S^{-1} V)
   detail::ForcingTerm forcing_;
   std::string reason_;
-  bool factored_ = false, chol_factored_ = false, chol_current_ = false, on_lu_ = false;
-  bool fresh_ = false;  // new_load_step: the next factorisation is a new one
+  bool factored_ = false, chol_current_ = false, on_lu_ = false;
+  // The factorisation of S may be kept by the next factorize(): it succeeded, and no load step
+  // has begun since (new_load_step).
+  bool keepable_ = false;
   int hold_ = 0, last_iterations_ = 0, cholesky_count_ = 0, lu_count_ = 0;
   double last_rtol_ = 0.0, last_residual_ = 0.0;
 };
