@@ -16,7 +16,8 @@
 //   OMPI_MCA_mpi_yield_when_idle=1 OMP_NUM_THREADS=1 mpirun --allow-run-as-root --oversubscribe
 //     --bind-to none -np 2 build/bench/benchmarks/meld_bench_distributed --benchmark_filter='/15/17/1'
 // The peak memory is the program's: give one benchmark per run (a filter) to read it per case.
-// {15, 17} is about 10^6 equations (306k cells, 336k nodes), {8, 9} about 1.5 x 10^5.
+// {15, 17} is about 10^6 equations (306k cells, 336k nodes), {17, 20} about 1.5 x 10^6, {8, 9} about
+// 1.5 x 10^5.
 
 #include <meld/approx/maxent.hpp>
 #include <meld/hybrid_solver.hpp>
@@ -90,7 +91,7 @@ void BM_DistributedStep(benchmark::State& state) {
   state.counters["reaction"] = solver.reaction("load")[1];
 }
 
-// 10.6k, 41k, 151k equations with every method, the example's first step; 1.0M equations with
+// 10.6k, 41k, 151k equations with every method, the example's first step; 1.0M and 1.5M equations with
 // GAMG (hypre takes 5 times MUMPS's time at 151k; the direct factor reaches this machine's memory
 // near 10^6 equations), an elastic first step; and 151k with GAMG on that step too, to relate the two.
 void sizes(benchmark::internal::Benchmark* b) {
@@ -98,6 +99,7 @@ void sizes(benchmark::internal::Benchmark* b) {
     for (int m : {0, 1, 2}) b->Args({a, l, m, 15});
   b->Args({8, 9, 1, 150});
   b->Args({15, 17, 1, 150});
+  b->Args({17, 20, 1, 150});
 }
 BENCHMARK(BM_DistributedStep)->Apply(sizes)->Iterations(1)->UseManualTime()->Unit(benchmark::kSecond);
 

@@ -284,6 +284,10 @@ void print_progress(const Options& o, const meld::io::StepRow& row, const meld::
       std::printf("\n");
     };
     sequence("relative residuals", rep.solve.last);
+    if (const auto& f = rep.solve.first_failure; !f.failure.empty()) {
+      std::printf("    first cut-back: %s\n", f.failure.c_str());
+      sequence("its relative residuals", f);
+    }
     if (rep.adapt.resolved)
       std::printf("    equilibrium failed: %s\n", rep.adapt.equilibrium_failure.c_str());
     if (rep.adapt.changed) sequence("equilibrium, relative residuals", rep.adapt.equilibrium.last);

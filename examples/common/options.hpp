@@ -110,7 +110,8 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "                   which lock under plastic flow (for comparison with the seed paper)\n"
      << "  --no-vtu         skip the VTU/PVD files\n"
      << "  --quiet          no progress lines\n"
-     << "  --verbose        the relative residuals of every Newton iteration after each progress line\n"
+     << "  --verbose        the relative residuals of every Newton iteration after each progress line,\n"
+     << "                   and the reason and residuals of the first attempt a step cut back\n"
      << "  --help           this text\n";
 #if defined(MELD_HAVE_PETSC)
   os << "  -OPTION [VALUE]  a PETSc option, for --solver petsc (MUMPS LU by default): -meld_method\n"

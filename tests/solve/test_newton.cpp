@@ -153,8 +153,42 @@ TEST_CASE("a step that Newton cannot take in one go is cut back and then converg
   CHECK(rep.cutbacks > 0);
   CHECK(rep.substeps > 1);
   CHECK(rep.last.converged);
+  // The report keeps the attempt that was cut back, with its reason and residuals.
+  CHECK(rep.first_failure.failure.find("no convergence in " + std::to_string(limit) + " iterations") !=
+        std::string::npos);
+  CHECK(rep.first_failure.iterations == limit);
+  CHECK(!rep.first_failure.converged);
   CHECK(solver.load_factor() == doctest::Approx(lambda));
   CHECK(plastic_points(solver.states()) > 0);
+  check_converged_state(solver, plate);
+}
+
+TEST_CASE("an attempt that does not gain enough is given up early and the step cut back") {
+  // The same step past the peak. With a demanding progress check (three orders of magnitude
+  // within three iterations) the first attempt is given up at its third iteration, where the
+  // 25-iteration limit alone would have let it converge.
+  const double lambda = 0.015 / plate_stretch;
+  int one_go = 0;
+  {
+    Plate free_plate(meld::plate_with_hole_mesh(0), true);
+    const auto r = build_plate(free_plate, {}).advance(lambda, 1);
+    REQUIRE(r.cutbacks == 0);
+    CHECK(r.first_failure.failure.empty());
+    one_go = r.iterations;
+  }
+  REQUIRE(one_go > 3);
+  Plate plate(meld::plate_with_hole_mesh(0), true);
+  auto& solver = build_plate(plate, {.stall_iterations = 3, .stall_reduction = 1e-3});
+  const auto rep = solver.advance(lambda, 1);
+  MESSAGE("stall check at 3 iterations: " << rep.cutbacks << " cut-backs, " << rep.iterations
+                                          << " iterations; first failure: " << rep.first_failure.failure);
+  CHECK(rep.cutbacks > 0);
+  CHECK(rep.first_failure.failure.find("Newton stalls") != std::string::npos);
+  CHECK(rep.first_failure.iterations == 3);
+  REQUIRE(rep.first_failure.residuals.size() == 3);
+  CHECK(rep.first_failure.residuals.back() > 1e-3 * rep.first_failure.residuals.front());
+  CHECK(rep.last.converged);
+  CHECK(solver.load_factor() == doctest::Approx(lambda));
   check_converged_state(solver, plate);
 }
 

@@ -73,7 +73,8 @@ struct CholmodGmresParams {
 ///   factorisation.
 /// - The LU of K (meld::Umfpack) takes over, for the current matrix and the next `lu_hold`
 ///   factorisations, where S is not positive definite (past a limit point, or a strongly
-///   unsymmetric tangent) or GMRES does not reach its tolerance in `max_iterations` with a new
+///   unsymmetric tangent: the hybrid plate's EFG zone, whose S has negative pivots from its first
+///   load step on) or GMRES does not reach its tolerance in `max_iterations` with a new
 ///   factorisation. `lu()` says whether the last factorisation is the LU.
 /// - K is copied at each factorisation (values in place while the pattern is unchanged), so a solve
 ///   after the matrix has changed still solves with the matrix that was factorised, as a direct

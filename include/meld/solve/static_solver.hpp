@@ -56,6 +56,16 @@ struct NewtonParams {
   int max_iterations = 25;
   int max_cutbacks = 8;            ///< bisections of one step before giving up
   double divergence_factor = 1e4;  ///< residual growth over the first one that counts as divergence
+  /// Give an attempt up (and cut the step back) when, after `stall_iterations` iterations or
+  /// more, its relative residual is still above `stall_reduction` times its first one (0: never).
+  /// Newton near a solution converges quadratically, so an attempt that has not gained an order
+  /// of magnitude in 12 iterations is wandering (plastic zones switching between loading and
+  /// unloading past a limit point); measured on the plate past its peak, such attempts crawl on to
+  /// max_iterations (0.14 to 0.134 over 20 iterations at 41k equations) while the halves of the
+  /// step converge in 5 to 8 each. Attempts that converge after a plateau have dropped by far more
+  /// than a tenth by their 12th iteration in both reference problems (docs/theory.md).
+  int stall_iterations = 12;
+  double stall_reduction = 0.1;
   int line_search_trials = 8;      ///< energy line-search trials per iteration (0: plain Newton)
   double line_search_ratio = 0.8;  ///< accept a step when |G(s)| <= ratio |G(0)|
   /// Start each Newton solve from the last converged increment scaled to the new load increment
@@ -92,6 +102,9 @@ struct StepReport {
   int substeps = 0;
   int cutbacks = 0;
   NewtonReport last;  ///< the final sub-step's Newton history
+  /// The first attempt that failed and was cut back (its failure and residuals); empty
+  /// (`failure` empty) when no attempt failed.
+  NewtonReport first_failure;
 };
 
 /// Wall-clock seconds spent in the parts of the Newton iterations (accumulated).
@@ -332,6 +345,7 @@ class StaticSolver {
               raise("step ", step, " (load factor ", rep.lambda_begin, " -> ", lambda_target,
                     "): ", nr.failure, "; a smaller step cannot help, the state is the last converged one");
             }
+            if (rep.first_failure.failure.empty()) rep.first_failure = nr;
             failed = std::move(nr);
             return false;
           }
@@ -401,6 +415,13 @@ class StaticSolver {
           return r;
         }
         if (it == params_.max_iterations) break;
+        if (params_.stall_iterations > 0 && r.iterations >= params_.stall_iterations &&
+            rel > params_.tolerance && rel > params_.stall_reduction * r.residuals.front()) {
+          r.failure = detail::cat("Newton stalls: relative residual ", rel, " after ", r.iterations,
+                                  " iterations, above ", params_.stall_reduction, " of the first (",
+                                  r.residuals.front(), ")");
+          return r;
+        }
         if (r.residuals.size() > 2 && rel > params_.divergence_factor * r.residuals.front()) {
           r.failure = detail::cat("Newton diverges: relative residual ", rel, " after ", it, " iterations");
           return r;
