@@ -131,17 +131,21 @@ TEST_CASE("a converged state is converged: the correction it would still need is
   }
 }
 
+// Newton iterations of one step from the virgin plate to `lambda` with the default controls, which
+// take it in one go (no attempt cut back).
+static int iterations_in_one_go(double lambda) {
+  Plate free_plate(meld::plate_with_hole_mesh(0), true);
+  const auto r = build_plate(free_plate, {}).advance(lambda, 1);
+  REQUIRE(r.cutbacks == 0);
+  CHECK(r.first_failure.failure.empty());
+  return r.iterations;
+}
+
 TEST_CASE("a step that Newton cannot take in one go is cut back and then converges") {
   // From the virgin state straight to u_y = 0.015 (past the peak load): with one iteration fewer
   // than the whole increment needs, Newton fails on it but succeeds on its parts.
   const double lambda = 0.015 / plate_stretch;
-  int one_go = 0;
-  {
-    Plate free_plate(meld::plate_with_hole_mesh(0), true);
-    const auto r = build_plate(free_plate, {}).advance(lambda, 1);
-    REQUIRE(r.cutbacks == 0);
-    one_go = r.iterations;
-  }
+  const int one_go = iterations_in_one_go(lambda);
   const int limit = one_go - 1;
   REQUIRE(limit >= 3);
   Plate plate(meld::plate_with_hole_mesh(0), true);
@@ -168,14 +172,7 @@ TEST_CASE("an attempt that does not gain enough is given up early and the step c
   // within three iterations) the first attempt is given up at its third iteration, where the
   // 25-iteration limit alone would have let it converge.
   const double lambda = 0.015 / plate_stretch;
-  int one_go = 0;
-  {
-    Plate free_plate(meld::plate_with_hole_mesh(0), true);
-    const auto r = build_plate(free_plate, {}).advance(lambda, 1);
-    REQUIRE(r.cutbacks == 0);
-    CHECK(r.first_failure.failure.empty());
-    one_go = r.iterations;
-  }
+  const int one_go = iterations_in_one_go(lambda);
   REQUIRE(one_go > 3);
   Plate plate(meld::plate_with_hole_mesh(0), true);
   auto& solver = build_plate(plate, {.stall_iterations = 3, .stall_reduction = 1e-3});
