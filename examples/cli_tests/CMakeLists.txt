@@ -123,9 +123,14 @@ meld_cli_test(NAME "plate --reference of its own fields: zero true error"
 # increment) and, restarted, after step 3 (the refined stage is restored); the footing runs on a
 # fixed mesh. (The earlier --steps 6 --eta-bar 12 took 50 s a run, 42 s of it in a rejected
 # adaptation of step 4; this one takes 9 s.)
+find_package(Python3 QUIET COMPONENTS Interpreter)
 function(meld_restart_test name program kill args)
+  set(extra ${ARGN})  # -DOTHER_SOLVER=...: a restart with that --solver
+  if(extra AND Python3_Interpreter_FOUND)
+    list(APPEND extra -DPYTHON=${Python3_EXECUTABLE})
+  endif()
   add_test(NAME "cli: ${name}"
-           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:${program}> "-DARGS=${args}" -DKILL=${kill}
+           COMMAND ${CMAKE_COMMAND} -DPROGRAM=$<TARGET_FILE:${program}> "-DARGS=${args}" -DKILL=${kill} ${extra}
                    -P ${CMAKE_CURRENT_SOURCE_DIR}/run_restart.cmake
            WORKING_DIRECTORY ${cli_work}/${program}_restart)
   file(MAKE_DIRECTORY ${cli_work}/${program}_restart)
@@ -133,8 +138,8 @@ function(meld_restart_test name program kill args)
 endfunction()
 meld_restart_test("plate killed after steps 1 and 3 of an adaptive run, restarted: same files" plate_with_hole 1,3
                   "--steps|5|--eta-bar|10|--max-nodes|600")
-meld_restart_test("footing killed after step 2, restarted: same files" footing_vertical_cut 2
-                  "--steps|4|--no-adapt")
+meld_restart_test("footing killed after step 2, restarted: same files; restarted with --solver lu" footing_vertical_cut 2
+                  "--steps|4|--no-adapt" -DOTHER_SOLVER=lu)
 # Restarts that cannot start: one line, exit status 1.
 meld_cli_test(NAME "plate --restart of a directory that does not exist" PROGRAM plate_with_hole
               ARGS "${quick}|--restart|no_such_run" STDERR "--restart 'no_such_run': no restart state 'no_such_run/restart.bin'")
@@ -163,7 +168,6 @@ meld_cli_test(NAME "shape_functions: no point converges, no perfect partition of
 # that cannot go on over several processes (adaptive, a linear solver that fails every step) ends
 # with one error line and a non-zero exit status, never a hang. Only where PETSc, an mpiexec and
 # python3 (the comparison) are found.
-find_package(Python3 QUIET COMPONENTS Interpreter)
 if(TARGET meld::petsc AND MPIEXEC_EXECUTABLE AND Python3_Interpreter_FOUND)
   execute_process(COMMAND ${MPIEXEC_EXECUTABLE} --version OUTPUT_VARIABLE mpiexec_version ERROR_QUIET)
   set(mpi_flags "")

@@ -4,7 +4,8 @@
 # on; then continued to the end. Every file the whole run wrote but restart.bin (whose
 # rows carry wall-clock times) must be byte-identical in part/. Then the restart state is damaged
 # (truncated; a flipped byte) and a restart with another --steps is tried: each is exit status 1
-# with one line on stderr naming what is wrong.
+# with one line on stderr naming what is wrong. With OTHER_SOLVER, a restart with that --solver goes on
+# (see below).
 cmake_minimum_required(VERSION 3.23)
 string(REPLACE "|" ";" args "${ARGS}")
 file(REMOVE_RECURSE whole part damaged)
@@ -82,6 +83,32 @@ expect_refusal("a restart.bin with a byte changed" "restart file 'damaged/restar
                ${args} --restart damaged)
 expect_refusal("a restart with another --steps" "the run there was made with --steps [0-9]+, this command line has --steps 99"
                ${args} --steps 99 --restart part)
+
+# Another --solver (OTHER_SOLVER) is accepted at a restart and named; the reactions then agree with
+# the uninterrupted run's within the solvers' tolerance (checked where PYTHON is given).
+if(DEFINED OTHER_SOLVER)
+  list(GET kills 0 first)
+  file(REMOVE_RECURSE switched)
+  execute_process(COMMAND ${CMAKE_COMMAND} -E env MELD_EXAMPLE_KILL_AFTER_STEP=${first} "${PROGRAM}" ${args}
+                          --output switched RESULT_VARIABLE status OUTPUT_QUIET ERROR_QUIET)
+  execute_process(COMMAND "${PROGRAM}" ${args} --solver ${OTHER_SOLVER} --restart switched
+                  RESULT_VARIABLE status OUTPUT_VARIABLE out ERROR_VARIABLE err)
+  if(NOT status EQUAL 0)
+    string(APPEND problems "the restart with --solver ${OTHER_SOLVER} failed (${status}): ${err}\n")
+  elseif(NOT out MATCHES "continuing after step ${first} [^\n]*, with --solver ${OTHER_SOLVER} instead of ")
+    string(APPEND problems "the restart with --solver ${OTHER_SOLVER} does not name the change\n")
+  elseif(DEFINED PYTHON)
+    execute_process(
+      COMMAND "${PYTHON}" -c "import csv,sys
+a=list(csv.DictReader(open('whole/reaction.csv')));b=list(csv.DictReader(open('switched/reaction.csv')))
+bad=len(a)!=len(b) or any(abs(float(x['reaction'])-float(y['reaction']))>1e-8*abs(float(x['reaction'])) for x,y in zip(a,b))
+sys.exit(1 if bad else 0)"
+      RESULT_VARIABLE differ)
+    if(differ)
+      string(APPEND problems "the reactions with --solver ${OTHER_SOLVER} after the restart differ by more than 1e-8\n")
+    endif()
+  endif()
+endif()
 
 if(problems)
   message(FATAL_ERROR "${PROGRAM} ${ARGS}, killed after steps ${KILL} and restarted:\n${problems}")

@@ -167,6 +167,7 @@ std::vector<std::pair<std::string, std::string>> problem_options(const Options& 
           {"--max-nodes", std::to_string(o.max_nodes)},
           {"--efg-order", std::to_string(o.efg_order)},
           {"--stabilisation", exact(o.stabilisation)},
+          {"--stabilisation-fit", o.stabilisation_fit},
           {"--after", o.after},
           {"--vtu", on(o.vtu)},
           {"--write-fields", on(o.write_fields)}};
@@ -189,6 +190,12 @@ Restart::Restart(const Options& o, const std::string& program)
     const auto it = std::find_if(saved.begin(), saved.end(), [&](const auto& kv) { return kv.first == key; });
     const std::string was = it == saved.end() ? "(not recorded)" : it->second;
     if (was == value) continue;
+    // The linear solver changes the answer only within its tolerance: a long run may go on with
+    // another one (a direct solver that has grown too slow past the peak, say).
+    if (key == "--solver") {
+      solver_was_ = was;
+      continue;
+    }
     if (key == "program") meld::raise(where, "the state there is of a ", was, " run, not of ", value);
     meld::raise(where, "the run there was made with ", key, " ", was, ", this command line has ", key, " ",
                 value, " (a restart continues the same problem: give the options of that run)");
@@ -209,7 +216,11 @@ void Restart::start(Solver& solver) {
     meld::raise("--restart '", o_.restart.string(), "': ", file_.string(),
                 " does not fit this run: ", e.what());
   }
-  if (!o_.quiet) std::printf("continuing after step %d (%s)\n", state_->step, file_.string().c_str());
+  if (o_.quiet) return;
+  std::printf("continuing after step %d (%s)", state_->step, file_.string().c_str());
+  if (!solver_was_.empty())
+    std::printf(", with --solver %s instead of %s", o_.solver.c_str(), solver_was_.c_str());
+  std::printf("\n");
 }
 
 meld::io::StepRecorder Restart::recorder(meld::io::RecorderOptions out) const {
@@ -241,7 +252,9 @@ void print_header(const Options& o, const std::string& name, const Solver& solve
               name.c_str(), static_cast<long>(solver.num_nodes()),
               static_cast<long>(solver.mesh().num_cells()), static_cast<long>(solver.num_fe_cells()),
               static_cast<long>(solver.num_efg_cells()), o.family.c_str(),
-              o.fbar ? ("F-bar, EFG stabilisation " + std::to_string(o.stabilisation).substr(0, 5)).c_str()
+              o.fbar ? ("F-bar, EFG stabilisation " + std::to_string(o.stabilisation).substr(0, 5) + " (" +
+                        o.stabilisation_fit + " fit)")
+                           .c_str()
                      : "full integration",
               o.steps, std::string(solver.solver_name()).c_str(),
               o.adapt ? ("adaptive, eta_bar " + std::to_string(o.eta_bar).substr(0, 5) + " %, max level " +

@@ -83,6 +83,7 @@ class Restart {
   std::vector<std::pair<std::string, std::string>> problem_;
   std::filesystem::path file_;
   std::optional<meld::io::RestartState<3>> state_;
+  std::string solver_was_;  // the saved run's --solver where this one differs
 };
 
 /// With several processes: share the analysis of `solver` among them (RuntimeHybridSolver::share;

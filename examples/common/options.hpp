@@ -36,19 +36,20 @@ struct Options {
   bool verbose = false;  // Newton's residual sequences after each progress line
   bool vtu = true;
   bool has_efg_region = false;
-  std::array<double, 6> efg_region{};    // xmin, ymin, zmin, xmax, ymax, zmax
-  double eta_bar = 25.0;                 // permissible error, percent
-  int max_level = 2;                     // refinement levels of EFG cells (the seed's two stages)
-  long max_nodes = 5000;                 // refinement stops before the node count exceeds this
-  int efg_order = 2;                     // Gauss points per direction in EFG background cells
-  double stabilisation = 0.4;            // volume stabilisation of the F-bar EFG cells (x yield stress)
-  std::string after = "equilibrate";     // after an adaptation: equilibrate | resolve (the step again)
-  bool write_fields = false;             // fields_step_NNN.bin: the fields the error is measured in
-  std::filesystem::path reference;       // measure the estimate against these fields (effectivity.csv)
-  std::filesystem::path discretisation;  // start from this saved discretisation
-  bool study = false;                    // FE only, adaptive, and each adaptive stage fixed
-  std::filesystem::path restart;         // continue the run whose output directory this is
-  std::vector<std::string> petsc;        // built with PETSc: the single-dash options, for PETSc
+  std::array<double, 6> efg_region{};      // xmin, ymin, zmin, xmax, ymax, zmax
+  double eta_bar = 25.0;                   // permissible error, percent
+  int max_level = 2;                       // refinement levels of EFG cells (the seed's two stages)
+  long max_nodes = 5000;                   // refinement stops before the node count exceeds this
+  int efg_order = 2;                       // Gauss points per direction in EFG background cells
+  double stabilisation = 0.4;              // volume stabilisation of the F-bar EFG cells (x yield stress)
+  std::string stabilisation_fit = "mean";  // what it holds the points' ln J to: mean | linear
+  std::string after = "equilibrate";       // after an adaptation: equilibrate | resolve (the step again)
+  bool write_fields = false;               // fields_step_NNN.bin: the fields the error is measured in
+  std::filesystem::path reference;         // measure the estimate against these fields (effectivity.csv)
+  std::filesystem::path discretisation;    // start from this saved discretisation
+  bool study = false;                      // FE only, adaptive, and each adaptive stage fixed
+  std::filesystem::path restart;           // continue the run whose output directory this is
+  std::vector<std::string> petsc;          // built with PETSc: the single-dash options, for PETSc
 };
 
 /// Whether `a` is a PETSc option ("-ksp_type", "-meld_pc_type"): one dash, then a letter (not -h).
@@ -86,6 +87,11 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "                   to their cell's by a modulus A times the yield stress (default "
      << d.stabilisation << ";\n"
      << "                   0: the unstabilised cell mean, whose points invert in large plastic flow)\n"
+     << "  --stabilisation-fit mean | linear\n"
+     << "                   what the stabilisation holds the points' ln det F to: the cell's mean, or\n"
+     << "                   the cell's linear least-squares fit of it (only the spread beyond a linear\n"
+     << "                   field costs energy: less stiff, but a linear spurious spread stays free)\n"
+     << "                   (default " << d.stabilisation_fit << ")\n"
      << "  --after MODE     what follows an adaptation: equilibrate (the converged state transferred,\n"
      << "                   equilibrium at the same load) | resolve (the state of the start of the\n"
      << "                   step transferred, the step solved again) (default " << d.after << ")\n"
@@ -100,7 +106,8 @@ inline void usage(const char* prog, const Options& d, std::ostream& os) {
      << "                   discretisation_step_NNN.txt); combine with --no-adapt to keep it fixed\n"
      << "  --restart DIR    continue the run whose output directory is DIR after its last completed\n"
      << "                   step (it writes DIR/restart.bin after every step); give the options of\n"
-     << "                   that run again (the ones that define the problem must agree); the output\n"
+     << "                   that run again (the ones that define the problem must agree; --solver may\n"
+     << "                   change, the answer then differs within the solver's tolerance); the output\n"
      << "                   goes to DIR, and reaction.csv ends as an uninterrupted run's\n"
      << "  --study          the whole study: FE only, adaptive, and every adaptive stage without\n"
      << "                   adaptivity, one sub-directory each, all curves in study.svg\n"
@@ -208,6 +215,10 @@ inline Options parse(int argc, char** argv, Options o) {
       if (v.empty() || *stop != '\0' || !(o.stabilisation >= 0.0 && o.stabilisation <= 100.0))
         meld::raise("--stabilisation expects a number from 0 to 100 (a fraction of the yield stress), got '",
                     v, "'");
+    } else if (a == "--stabilisation-fit") {
+      o.stabilisation_fit = value(i);
+      if (o.stabilisation_fit != "linear" && o.stabilisation_fit != "mean")
+        meld::raise("--stabilisation-fit expects mean or linear, got '", o.stabilisation_fit, "'");
     } else if (a == "--after") {
       o.after = value(i);
       if (o.after != "equilibrate" && o.after != "resolve")

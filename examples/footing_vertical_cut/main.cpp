@@ -53,6 +53,8 @@ example::RunResult run(const example::Options& o) {
   params.fbar = o.fbar;
   params.efg_order = o.efg_order;
   params.efg_stabilisation = o.stabilisation;  // volume stabilisation of the F-bar EFG cells
+  params.efg_stabilisation_fit =
+      o.stabilisation_fit == "mean" ? meld::StabilisationFit::mean : meld::StabilisationFit::linear;
   params.adapt.enabled = o.adapt;
   params.adapt.error.eta_bar = o.eta_bar;
   params.adapt.limits.max_level = o.max_level;

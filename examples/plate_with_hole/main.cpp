@@ -63,7 +63,9 @@ example::RunResult run(const example::Options& o) {
   params.fbar = o.fbar;                        // F-bar hex8 against volumetric locking, or full integration
   params.efg_order = o.efg_order;              // Gauss points per direction in EFG background cells
   params.efg_stabilisation = o.stabilisation;  // volume stabilisation of the F-bar EFG cells
-  params.adapt.enabled = o.adapt;              // estimate, convert and refine after every step
+  params.efg_stabilisation_fit =
+      o.stabilisation_fit == "mean" ? meld::StabilisationFit::mean : meld::StabilisationFit::linear;
+  params.adapt.enabled = o.adapt;  // estimate, convert and refine after every step
   params.adapt.error.eta_bar = o.eta_bar;
   params.adapt.limits.max_level = o.max_level;
   params.adapt.limits.max_nodes = o.max_nodes;

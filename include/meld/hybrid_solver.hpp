@@ -81,6 +81,11 @@ class HybridSolver {
       /// own det F drift apart under the cell's mean in large plastic flow until one inverts
       /// (docs/theory.md#volume-stabilisation-of-f-bar); 0: the unstabilised cell-mean F-bar
       double volume_stabilisation = 0.4;
+      /// What the stabilisation holds each point's ln J to: the cell's ln J_0 (the default), or the
+      /// cell's linear least-squares fit of ln J over its points (StabilisationFit::linear: only the
+      /// spread beyond a linear field costs energy; less stiff at singular edges, but it leaves the
+      /// linear part of a spurious spread free, docs/theory.md#volume-stabilisation-of-f-bar)
+      StabilisationFit volume_stabilisation_fit = StabilisationFit::mean;
     } efg{};
     AdaptParams adapt{};  ///< enabled, error (eta_bar, d_max^p), limits, after, rounds
   };
@@ -492,7 +497,8 @@ class HybridSolver {
                                   .vci = params_.efg.vci,
                                   .efg_fbar = params_.efg.fbar,
                                   .fe_stabilisation = params_.fe.volume_stabilisation,
-                                  .efg_stabilisation = params_.efg.volume_stabilisation};
+                                  .efg_stabilisation = params_.efg.volume_stabilisation,
+                                  .efg_stabilisation_fit = params_.efg.volume_stabilisation_fit};
     std::unique_ptr<Stage> s;
     if (sharing_) {
       const StageShare<Dim, Solver> share{

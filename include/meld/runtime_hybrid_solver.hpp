@@ -48,6 +48,8 @@ struct RuntimeParams {
   /// material's stress scale, meld::volume_stabilisation_scale)
   double fe_stabilisation = 0.0;
   double efg_stabilisation = 0.4;
+  /// HybridSolver::Params::efg.volume_stabilisation_fit
+  StabilisationFit efg_stabilisation_fit = StabilisationFit::mean;
   AdaptParams adapt{};  ///< HybridSolver::Params::adapt
 };
 
@@ -156,6 +158,7 @@ auto RuntimeHybridSolver<Dim, Material, Weight>::make(Discretisation<Dim> start,
       hp.efg.vci = p.vci && !S::symmetric_only;
       hp.fe.volume_stabilisation = p.fe_stabilisation;
       hp.efg.volume_stabilisation = p.efg_stabilisation;
+      hp.efg.volume_stabilisation_fit = p.efg_stabilisation_fit;
       hp.adapt = p.adapt;
 #if defined(MELD_HAVE_PETSC)
       if constexpr (std::is_same_v<S, Petsc>) {

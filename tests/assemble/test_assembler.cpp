@@ -28,7 +28,8 @@ meld::Mesh<Dim> distorted_box(unsigned seed) {
 template <int Dim, class Material>
 double tangent_fd_error(const Material& mat, bool fbar, double amplitude, unsigned seed,
                         std::vector<typename Material::State>* history = nullptr, bool cell_mean = false,
-                        double stabilisation = 0.0, bool petrov_galerkin = false) {
+                        double stabilisation = 0.0, bool petrov_galerkin = false,
+                        meld::StabilisationFit fit = meld::StabilisationFit::mean) {
   const auto mesh = distorted_box<Dim>(seed);
   std::vector<meld::Index> cells(static_cast<std::size_t>(mesh.num_cells()));
   for (std::size_t e = 0; e < cells.size(); ++e) cells[e] = static_cast<meld::Index>(e);
@@ -48,6 +49,7 @@ double tangent_fd_error(const Material& mat, bool fbar, double amplitude, unsign
   dofs.finalize();
   meld::Assembler<Dim> asmb(table, fbar ? &centres : nullptr, dofs);
   asmb.set_volume_stabilisation(stabilisation, stabilisation);
+  asmb.set_volume_stabilisation_fit(fit);
   std::mt19937 rng(seed + 1);
   std::uniform_real_distribution<double> r(-1.0, 1.0);
   Eigen::VectorXd u(dofs.num_dofs());
@@ -112,15 +114,19 @@ TEST_CASE("cell-mean F-bar (the EFG zone's): assembled tangent equals the deriva
 
 TEST_CASE("F-bar volume stabilisation: assembled tangent equals the derivative of the internal force") {
   // The energy (k / 2) sum_q w_q ln(J_q / J_0)^2 per cell, for centre-linked (FE) and cell-mean
-  // (EFG) cells, with equal and with different (Petrov-Galerkin) test gradients.
+  // (EFG) cells, with equal and with different (Petrov-Galerkin) test gradients; and for cell-mean
+  // cells the energy of the spread about the cell's linear fit of ln J (StabilisationFit::linear).
   const meld::Hencky elastic({.E = 1000.0, .nu = 0.45});
   const meld::J2FiniteStrain plastic({.E = 1000.0, .nu = 0.3, .sigma_y = 5.0});
-  for (const bool mean : {false, true}) {
+  using Fit = meld::StabilisationFit;
+  for (const auto& [mean, fit] :
+       {std::pair{false, Fit::mean}, std::pair{true, Fit::mean}, std::pair{true, Fit::linear}}) {
     CAPTURE(mean);
-    CHECK(tangent_fd_error<3>(elastic, !mean, 0.05, 31, nullptr, mean, 400.0) < 1e-7);
-    CHECK(tangent_fd_error<2>(elastic, !mean, 0.05, 32, nullptr, mean, 400.0) < 1e-7);
-    CHECK(tangent_fd_error<3>(plastic, !mean, 0.05, 33, nullptr, mean, 400.0) < 1e-6);
-    CHECK(tangent_fd_error<3>(elastic, !mean, 0.05, 34, nullptr, mean, 400.0, true) < 1e-7);
+    CAPTURE(fit == Fit::linear);
+    CHECK(tangent_fd_error<3>(elastic, !mean, 0.05, 31, nullptr, mean, 400.0, false, fit) < 1e-7);
+    CHECK(tangent_fd_error<2>(elastic, !mean, 0.05, 32, nullptr, mean, 400.0, false, fit) < 1e-7);
+    CHECK(tangent_fd_error<3>(plastic, !mean, 0.05, 33, nullptr, mean, 400.0, false, fit) < 1e-6);
+    CHECK(tangent_fd_error<3>(elastic, !mean, 0.05, 34, nullptr, mean, 400.0, true, fit) < 1e-7);
   }
 }
 
@@ -156,19 +162,25 @@ TEST_CASE("cell-mean F-bar: a homogeneous deformation is untouched, and a cell's
   }
 }
 
-TEST_CASE("F-bar volume stabilisation: its force is the gradient of (k / 2) sum_q w_q ln(J_q / J_0)^2") {
+TEST_CASE("F-bar volume stabilisation: its force is the gradient of (k / 2) sum_q w_q (ln J_q - fit_q)^2") {
+  // fit_q: ln J_0 of the centre or of the cell mean, or the weighted linear least-squares fit of ln J
+  // over the cell's points at X_q (StabilisationFit::linear), computed here through a QR of sqrt(W) X.
   const auto mesh = distorted_box<3>(41);
   std::vector<meld::Index> cells(static_cast<std::size_t>(mesh.num_cells()));
   for (std::size_t e = 0; e < cells.size(); ++e) cells[e] = static_cast<meld::Index>(e);
   const meld::Hencky mat({.E = 1000.0, .nu = 0.3});
-  for (const bool mean : {false, true}) {
+  using Fit = meld::StabilisationFit;
+  for (const auto& [mean, fit] :
+       {std::pair{false, Fit::mean}, std::pair{true, Fit::mean}, std::pair{true, Fit::linear}}) {
     CAPTURE(mean);
+    CAPTURE(fit == Fit::linear);
     meld::PointTable<3> table, centres;
     meld::add_fe_points<3>(mesh, cells, 2, table, mean ? nullptr : &centres);
     if (mean) meld::use_cell_mean_fbar(table);
     meld::DofMap<3> dofs(mesh.num_nodes());
     dofs.finalize();
     meld::Assembler<3> asmb(table, mean ? nullptr : &centres, dofs);
+    asmb.set_volume_stabilisation_fit(fit);
     std::mt19937 rng(42);
     std::uniform_real_distribution<double> r(-0.05, 0.05);
     Eigen::VectorXd u(dofs.num_dofs());
@@ -184,9 +196,22 @@ TEST_CASE("F-bar volume stabilisation: its force is the gradient of (k / 2) sum_
                 meld::deformation_gradient(table, q, x).determinant();
         }
         const double J0 = mean ? JV / V : meld::deformation_gradient(centres, c, x).determinant();
-        for (meld::Index q = 8 * c; q < 8 * c + 8; ++q) {
-          const double d = std::log(meld::deformation_gradient(table, q, x).determinant() / J0);
-          E += 0.5 * k * table.weight[static_cast<std::size_t>(q)] * d * d;
+        Eigen::Matrix<double, 8, 4> A;  // sqrt(w_q) [1, X_q]
+        Eigen::Matrix<double, 8, 1> b;  // sqrt(w_q) ln J_q
+        for (int i = 0; i < 8; ++i) {
+          const auto q = static_cast<std::size_t>(8 * c + i);
+          const double sw = std::sqrt(table.weight[q]);
+          A(i, 0) = sw;
+          A.row(i).tail<3>() = sw * table.X[q].transpose();
+          b[i] = sw * std::log(meld::deformation_gradient(table, 8 * c + i, x).determinant());
+        }
+        const Eigen::Matrix<double, 4, 1> coef = A.colPivHouseholderQr().solve(b);
+        for (int i = 0; i < 8; ++i) {
+          const auto q = static_cast<std::size_t>(8 * c + i);
+          const double lnJ = std::log(meld::deformation_gradient(table, 8 * c + i, x).determinant());
+          const double d =
+              fit == Fit::linear ? lnJ - coef[0] - table.X[q].dot(coef.tail<3>()) : lnJ - std::log(J0);
+          E += 0.5 * k * table.weight[q] * d * d;
         }
       }
       return E;

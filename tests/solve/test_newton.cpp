@@ -341,4 +341,17 @@ TEST_CASE("equilibrate removes a large out-of-balance force in stages when one N
     CHECK(r.failure.find("equilibrium not restored") != std::string::npos);
     CHECK((solver.displacement() - u).cwiseAbs().maxCoeff() == 0.0);
   }
+  SUBCASE("equilibrium_cutbacks bounds the bisections below max_cutbacks") {
+    // Stages of one iteration each fail: two bisections (three attempts), not eight.
+    solver.newton_params().max_iterations = 1;
+    solver.newton_params().max_cutbacks = 8;
+    solver.newton_params().equilibrium_cutbacks = 2;
+    solver.set_state(u, states, solver.load_factor());
+    const auto r = solver.equilibrate();
+    MESSAGE("error: " << r.failure);
+    CHECK_FALSE(r.converged);
+    CHECK(r.iterations == 3);
+    CHECK(r.failure.find("after 2 bisections") != std::string::npos);
+    CHECK((solver.displacement() - u).cwiseAbs().maxCoeff() == 0.0);
+  }
 }

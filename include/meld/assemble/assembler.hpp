@@ -158,7 +158,9 @@ class Assembler {
 
   /// The moduli `k` of the F-bar cells' volume stabilisation, the energy
   /// `(k / 2) sum_q w_q ln(J_q / J_0)^2` per cell: `centre` for cells whose `J_0` is a centre
-  /// point's (FE elements), `cell_mean` for cells whose `J_0` is the cell's mean (EFG cells); 0: off.
+  /// point's (FE elements), `cell_mean` for cells whose `J_0` is the cell's mean (EFG cells; with
+  /// StabilisationFit::linear, `ln J_0` is replaced by the cell's linear fit of `ln J`,
+  /// set_volume_stabilisation_fit); 0: off.
   /// docs/theory.md#volume-stabilisation-of-f-bar.
   void set_volume_stabilisation(double centre, double cell_mean) {
     for (const double k : {centre, cell_mean})
@@ -166,6 +168,12 @@ class Assembler {
         raise("the volume stabilisation modulus must be finite and >= 0, not ", k);
     stab_centre_ = centre;
     stab_mean_ = cell_mean;
+  }
+  /// What the cell-mean cells' stabilisation holds `ln J_q` to (meld::StabilisationFit; centre-linked
+  /// cells always hold it to `ln J_0`).
+  void set_volume_stabilisation_fit(StabilisationFit fit) { stab_linear_ = fit == StabilisationFit::linear; }
+  StabilisationFit volume_stabilisation_fit() const {
+    return stab_linear_ ? StabilisationFit::linear : StabilisationFit::mean;
   }
   double volume_stabilisation_centre() const { return stab_centre_; }
   double volume_stabilisation_cell_mean() const { return stab_mean_; }
@@ -258,6 +266,10 @@ class Assembler {
     double J0 = 1.0;
     double D = 0.0;  // sum_q w_q ln(J_q / J0) (cell-mean cells)
     double V = 0.0;  // sum_q w_q
+    // The linear-projection stabilisation (cell-mean cells): ln J_q, the projector M, c = k M ln J,
+    // and the cell's d(ln J_q)/du (test, trial) as columns.
+    Eigen::VectorXd lnJ, c;
+    Eigen::MatrixXd M, TTm, Tm;
     MaterialResponse resp;
   };
   using TangentD = Eigen::Matrix<double, Dim * Dim, Dim * Dim>;
@@ -421,8 +433,10 @@ class Assembler {
     const PointTable<Dim>& T = *pts_;
     const Index q0 = cell_pt_[static_cast<std::size_t>(c)], q1 = cell_pt_[static_cast<std::size_t>(c) + 1];
     const Index z = T.fbar_point[static_cast<std::size_t>(q0)];
-    const bool stab = (z >= 0 ? stab_centre_ : stab_mean_) > 0.0;
+    const bool lin = z < 0 && stab_linear_ && stab_mean_ > 0.0;
+    const bool stab = (z >= 0 ? stab_centre_ : stab_mean_) > 0.0 && !lin;
     const auto nc = static_cast<Index>(cell_nodes(c).size());
+    if (lin) w.lnJ.resize(q1 - q0);
     if (with_t0) w.t0.setZero(Dim, nc);
     if (stab) w.t0t.setZero(Dim, nc);
     w.D = 0.0;
@@ -456,6 +470,7 @@ class Assembler {
       w.V += wq;
       JV += wq * J;
       lnJV += wq * std::log(J);
+      if (lin) w.lnJ[q - q0] = std::log(J);
       if (!with_t0) continue;
       const Mat<Dim> FinvT = F.inverse().transpose();
       const auto G = T.grads(q);
@@ -489,7 +504,8 @@ class Assembler {
     const bool fbar = link == PointTable<Dim>::cell_mean || (link >= 0 && centres_);
     const bool mean = link == PointTable<Dim>::cell_mean;
     const double k = mean ? stab_mean_ : stab_centre_;
-    const bool stab = fbar && k > 0.0;
+    const bool lin = fbar && mean && k > 0.0 && stab_linear_;
+    const bool stab = fbar && k > 0.0 && !lin;
     if (fbar) {
       if (!fbar_cell(c, u, tangent == Tangent::compute || stab, w, rep)) return;
       if (tangent == Tangent::compute) w.R.setZero(Dim, nc);
@@ -498,6 +514,7 @@ class Assembler {
       w.s.setZero(Dim, nc);
       w.st.setZero(Dim, nc);
     }
+    if (lin) linear_projection(c, k, tangent, w);
     double D = stab && mean ? w.D : 0.0;  // centre-linked cells: summed over the points below
     Mat<Dim> P;
     TangentD A;
@@ -536,6 +553,7 @@ class Assembler {
       const Eigen::Matrix<double, Dim, Eigen::Dynamic> PG = (wq * g) * P * Gt;
       for (int a = 0; a < n; ++a) w.f.template segment<Dim>(local(off + a) * Dim) += PG.col(a);
       if (stab) stabilise_point(q, Jq, FinvT, k, mean, tangent, w, D);
+      if (lin) stabilise_point_linear(q, q - q0, FinvT, tangent, w);
       if (tangent == Tangent::skip) continue;
       const double s = wq * g * cf;
       for (int a = 0; a < n; ++a) {
@@ -572,6 +590,73 @@ class Assembler {
       w.K.noalias() += Eigen::Map<const Eigen::VectorXd>(w.R.data(), m) *
                        Eigen::Map<const Eigen::VectorXd>(w.t0.data(), m).transpose();
     if (stab) stabilise_cell_terms(c, k, mean, D, tangent, w);
+    if (lin && tangent == Tangent::compute) w.K.noalias() += k * (w.TTm * w.M * w.Tm.transpose());
+  }
+
+  // The linear-projection stabilisation of a cell-mean cell: the energy (k / 2) l^T M l, l_q = ln J_q,
+  // M = W - W X (X^T W X)^{-1} X^T W with W = diag(w_q) and the rows of X = [1, (X_q - Xc) / h]:
+  // (k / 2) sum_q w_q (l_q - fit(X_q))^2 with fit the weighted least-squares linear fit of l over the
+  // cell's points. Constant and linear ln J cost nothing; only the spread beyond them does. Its force
+  // is f = sum_q c_q tt_q (c = k M l, tt_q = d l_q/du with the test gradients), its tangent
+  //   K = k sum_qp M_qp tt_q t_p^T + sum_q c_q H_q,
+  // H_q the derivative of tt_q (blocks -t_b tt_a^T). With fewer points than Dim + 2, or points that do
+  // not span the cell, the fit is the weighted mean (M = W - w w^T / V).
+  void linear_projection(Index c, double k, Tangent tangent, Work& w) const {
+    const PointTable<Dim>& T = *pts_;
+    const Index q0 = cell_pt_[static_cast<std::size_t>(c)];
+    const int nq = static_cast<int>(w.lnJ.size());
+    Eigen::VectorXd wt(nq);
+    Vec<Dim> xc = Vec<Dim>::Zero();
+    for (int i = 0; i < nq; ++i) {
+      wt[i] = T.weight[static_cast<std::size_t>(q0 + i)];
+      xc += wt[i] * T.X[static_cast<std::size_t>(q0 + i)];
+    }
+    const double V = wt.sum();
+    xc /= V;
+    const double h = std::pow(V, 1.0 / Dim);
+    Eigen::MatrixXd WX(nq, Dim + 1);
+    for (int i = 0; i < nq; ++i) {
+      WX(i, 0) = wt[i];
+      WX.row(i).template tail<Dim>() = (wt[i] / h) * (T.X[static_cast<std::size_t>(q0 + i)] - xc).transpose();
+    }
+    w.M = -(wt * wt.transpose()) / V;
+    if (nq >= Dim + 2) {
+      Eigen::MatrixXd X = WX;
+      for (int i = 0; i < nq; ++i) X.row(i) /= wt[i];
+      const Eigen::MatrixXd G = X.transpose() * WX;
+      Eigen::LDLT<Eigen::MatrixXd> ldlt(G);
+      const Eigen::VectorXd dg = ldlt.vectorD();
+      if (ldlt.info() == Eigen::Success && dg.minCoeff() > 1e-8 * dg.maxCoeff())
+        w.M = -WX * ldlt.solve(WX.transpose());
+    }
+    w.M.diagonal() += wt;
+    w.c = k * (w.M * w.lnJ);
+    if (tangent == Tangent::skip) return;
+    const int m = static_cast<int>(cell_nodes(c).size()) * Dim;
+    w.TTm.setZero(m, nq);
+    w.Tm.setZero(m, nq);
+  }
+
+  // Point q's part of the linear-projection stabilisation (i: its index in the cell).
+  void stabilise_point_linear(Index q, int i, const Mat<Dim>& FinvT, Tangent tangent, Work& w) const {
+    const PointTable<Dim>& T = *pts_;
+    const auto G = T.grads(q);
+    const auto Gt = T.test_grads(q);
+    const int n = T.num_nodes(q);
+    const Index off = T.offset[static_cast<std::size_t>(q)];
+    const double ci = w.c[i];
+    w.tt = FinvT * Gt;
+    for (int a = 0; a < n; ++a) w.f.template segment<Dim>(local(off + a) * Dim) += ci * w.tt.col(a);
+    if (tangent == Tangent::skip) return;
+    const Eigen::Matrix<double, Dim, Eigen::Dynamic> t = FinvT * G;
+    for (int a = 0; a < n; ++a) {
+      const int ra = local(off + a);
+      w.TTm.col(i).template segment<Dim>(ra * Dim) = w.tt.col(a);
+      w.Tm.col(i).template segment<Dim>(ra * Dim) = t.col(a);
+      for (int b = 0; b < n; ++b)
+        w.K.template block<Dim, Dim>(ra * Dim, local(off + b) * Dim).noalias() -=
+            ci * t.col(b) * w.tt.col(a).transpose();
+    }
   }
 
   // Volume stabilisation: the energy (k / 2) sum_q w_q (ln J_q - ln J_0)^2 of a cell (k: stab_centre_ or
@@ -692,6 +777,7 @@ class Assembler {
   SparseMatrix K_;
   std::vector<Work> work_;
   double stab_centre_ = 0.0, stab_mean_ = 0.0;
+  bool stab_linear_ = false;
 };
 
 }  // namespace meld

@@ -18,6 +18,12 @@
 
 namespace meld {
 
+/// What the volume stabilisation of a cell-mean F-bar cell holds each point's `ln J_q` to
+/// (docs/theory.md#volume-stabilisation-of-f-bar): `linear`, the weighted linear least-squares fit of
+/// `ln J` over the cell's points (constant and linear variations across the cell cost nothing);
+/// `mean`, the cell's `ln J_0` (which resists a linear variation too).
+enum class StabilisationFit { linear, mean };
+
 /// Integration points in compressed rows: point q couples nodes `node[offset[q] .. offset[q+1])`,
 /// with values `N` and reference gradients `dN` (`Dim x total`, one column per (point, node)).
 /// `fbar_point[q]` says where the F-bar method takes `J_0` for point q: the point of the centre

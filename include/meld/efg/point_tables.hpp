@@ -32,6 +32,8 @@ struct DiscretisationParams {
   /// Assembler::set_volume_stabilisation, not by the tables)
   double fe_stabilisation = 0.0;
   double efg_stabilisation = 0.0;
+  /// What the EFG cells' stabilisation holds the points' ln J to (meld::StabilisationFit)
+  StabilisationFit efg_stabilisation_fit = StabilisationFit::mean;
 };
 
 /// Fill `points` (and `centres` with F-bar) for the cells of `mesh` that `mine` selects (one flag

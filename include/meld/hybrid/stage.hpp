@@ -129,7 +129,8 @@ class HybridStage {
                 disc_.mesh().nodes, material,
                 share ? share->solver(make_dof_map<Dim>(disc_.num_nodes(), bcs_)) : Solver(solver), newton) {
     const double s = volume_stabilisation_scale(material);
-    engine_.set_volume_stabilisation(dp.fe_stabilisation * s, dp.efg_stabilisation * s);
+    engine_.set_volume_stabilisation(dp.fe_stabilisation * s, dp.efg_stabilisation * s,
+                                     dp.efg_stabilisation_fit);
     if (share) engine_.distribute(share->comm);
   }
 

@@ -78,6 +78,11 @@ struct NewtonParams {
   /// from a transferred state Newton either converges within a few iterations or not at all, and on
   /// a refined EFG zone every iteration costs a factorisation.
   int equilibrium_iterations = 10;
+  /// Bisections of the out-of-balance force before equilibrate() gives up (at most max_cutbacks).
+  /// Stages that keep failing as they shrink do not start to converge: after the level-3 adaptation
+  /// of the footing (--max-level 3), eight bisections spent 128 iterations to remove 12.5 % of it,
+  /// while the step solved again on the new discretisation, the adaptive loop's fallback, converged.
+  int equilibrium_cutbacks = 3;
 };
 
 /// What happened in one Newton solve (one sub-step).
@@ -169,9 +174,12 @@ class StaticSolver {
   }
 
   /// The moduli of the F-bar cells' volume stabilisation (Assembler::set_volume_stabilisation):
-  /// `centre` for centre-linked (FE) cells, `cell_mean` for cell-mean (EFG) cells.
-  void set_volume_stabilisation(double centre, double cell_mean) {
+  /// `centre` for centre-linked (FE) cells, `cell_mean` for cell-mean (EFG) cells, whose points'
+  /// `ln J` are held to `fit` (Assembler::set_volume_stabilisation_fit).
+  void set_volume_stabilisation(double centre, double cell_mean,
+                                StabilisationFit fit = StabilisationFit::mean) {
     assembler_->set_volume_stabilisation(centre, cell_mean);
+    assembler_->set_volume_stabilisation_fit(fit);
   }
 
   /// Make this solver one process's part of a Newton loop over the processes of `comm`
@@ -254,7 +262,8 @@ class StaticSolver {
   /// Restore equilibrium at the current load factor (after a change of discretisation and a
   /// history transfer, set_state). The out-of-balance force `r_0` of the transferred state is removed
   /// in stages: Newton solves `f_int(u) = (1 - mu) r_0` on the free DOFs for mu = 1 first and, when
-  /// that fails, bisects mu as advance() bisects a load step (at most max_cutbacks times), committing
+  /// that fails, bisects mu as advance() bisects a load step (at most equilibrium_cutbacks and
+  /// max_cutbacks times), committing
   /// the history after every converged stage; each stage gets NewtonParams::equilibrium_iterations.
   /// On failure the state set before is kept and the report says why; its iterations count every
   /// attempt.
@@ -282,7 +291,8 @@ class StaticSolver {
     NewtonReport failed;
     bool hopeless = false;  // a failure that bisection would only repeat
     const Bisection b = bisect(
-        1.0, params_.max_cutbacks, [&] { return mu < 1.0 && !hopeless; },
+        1.0, std::min(params_.max_cutbacks, params_.equilibrium_cutbacks),
+        [&] { return mu < 1.0 && !hopeless; },
         [&](double dmu) {
           const double to = std::min(1.0, mu + dmu);
           f_ext = (1.0 - to) * r0;
