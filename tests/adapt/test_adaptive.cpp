@@ -206,6 +206,7 @@ TEST_CASE("adaptive: the plate starts all-FE, converts next to the hole first an
   Plate::Params p;
   p.material = {.E = 1.0e5, .nu = 0.3, .sigma_y = 1.0e3};
   p.fe.fbar = true;
+  p.efg.gauss_order = 2;  // as the example runs it (8 points per cell: a third of the test's time)
   p.adapt.limits.max_level = 1;
   p.adapt.limits.max_nodes = 700;  // one refinement stage keeps the test short
   p.adapt.error.eta_bar =
