@@ -105,6 +105,12 @@ endif()
 # Options with a fixed set of values name the one given.
 meld_cli_test(NAME "footing --after with an unknown mode" PROGRAM footing_vertical_cut
               ARGS "${quick}|--output|out|--after|again" STDERR "--after expects equilibrate or resolve, got 'again'")
+meld_cli_test(NAME "plate --stabilisation-fit with an unknown fit" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--stabilisation-fit|quadratic"
+              STDERR "--stabilisation-fit expects mean or linear, got 'quadratic'")
+meld_cli_test(NAME "plate --stabilisation with a negative modulus" PROGRAM plate_with_hole
+              ARGS "${quick}|--output|out|--stabilisation|-1"
+              STDERR "--stabilisation expects a number from 0 to 100 \\(a fraction of the yield stress\\), got '-1'")
 meld_cli_test(NAME "plate --reference without the fields files" PROGRAM plate_with_hole
               ARGS "${quick}|--no-adapt|--output|out|--reference|/" STDERR "--reference: cannot open '/fields_step_001.bin'")
 meld_cli_test(NAME "plate --reference with a file that is not a fields file" PROGRAM plate_with_hole
